@@ -1,0 +1,94 @@
+//! UAV-ED association (Sec. III-C, Algorithm 1) and the ablation schemes.
+
+use nalgebra::Vector2;
+use rand::Rng;
+
+use crate::channel::GainMatrix;
+use crate::config::{AssociationCfg, DistanceKind};
+use crate::error::ModelError;
+
+/// Marks an ED that no UAV serves.
+pub const UNASSOCIATED: i32 = -1;
+
+/// The range test of Algorithm 1, line 5: ||q_u - g_v|| <= R_comm (3-D by default, note 9).
+#[inline]
+pub fn in_range(
+    cfg: &AssociationCfg,
+    altitude_m: f64,
+    uav: &Vector2<f64>,
+    ed: &Vector2<f64>,
+) -> bool {
+    let h2 = (uav - ed).norm_squared();
+    let d2 = match cfg.range_distance {
+        DistanceKind::ThreeD => h2 + altitude_m * altitude_m,
+        DistanceKind::Horizontal => h2,
+    };
+    d2 <= cfg.r_comm_m * cfg.r_comm_m
+}
+
+/// Gain-based association (Algorithm 1): EDs in index order each join the in-range UAV with
+/// spare quota and the highest gain (ties: lowest index). Writes `out[v]` = UAV or -1 and
+/// refuses a gain that is not finite and positive.
+pub fn gain_based(
+    cfg: &AssociationCfg,
+    altitude_m: f64,
+    gains: &GainMatrix,
+    uavs: &[Vector2<f64>],
+    eds: &[Vector2<f64>],
+    load: &mut [usize],
+    out: &mut [i32],
+) -> Result<(), ModelError> {
+    load.iter_mut().for_each(|l| *l = 0);
+    for (v, ed) in eds.iter().enumerate() {
+        let mut best = UNASSOCIATED;
+        let mut best_gain = f64::NEG_INFINITY;
+        for (u, q) in uavs.iter().enumerate() {
+            let g = gains.get(u, v);
+            if !(g.is_finite() && g > 0.0) {
+                return Err(ModelError::BadGain {
+                    uav: u,
+                    ed: v,
+                    value: g,
+                });
+            }
+            if load[u] < cfg.quota && in_range(cfg, altitude_m, q, ed) && g > best_gain {
+                best = u as i32;
+                best_gain = g;
+            }
+        }
+        if best >= 0 {
+            load[best as usize] += 1;
+        }
+        out[v] = best;
+    }
+    Ok(())
+}
+
+/// Random association (ablation): EDs in index order each join a uniformly drawn UAV among the
+/// in-range ones with spare quota.
+pub fn random<R: Rng>(
+    cfg: &AssociationCfg,
+    altitude_m: f64,
+    uavs: &[Vector2<f64>],
+    eds: &[Vector2<f64>],
+    rng: &mut R,
+    load: &mut [usize],
+    out: &mut [i32],
+) {
+    load.iter_mut().for_each(|l| *l = 0);
+    for (v, ed) in eds.iter().enumerate() {
+        let eligible = |u: usize| load[u] < cfg.quota && in_range(cfg, altitude_m, &uavs[u], ed);
+        let n = (0..uavs.len()).filter(|&u| eligible(u)).count();
+        out[v] = if n == 0 {
+            UNASSOCIATED
+        } else {
+            let k = rng.gen_range(0..n);
+            let u = (0..uavs.len())
+                .filter(|&u| eligible(u))
+                .nth(k)
+                .expect("k < n");
+            load[u] += 1;
+            u as i32
+        };
+    }
+}

@@ -1,0 +1,625 @@
+//! The POSG environment (Sec. V): one episode of the whole model, stepped by joint actions.
+//!
+//! Step t, given positions q[t], gains G[t] and association A[t] (Algorithm 1 at q[t]):
+//! 1. each UAV's SF and TP apply to its EDs and the links of step t are evaluated (eqs. 18-22);
+//! 2. every UAV moves (eqs. 1-7, Algorithm 2's constraint handling) to q[t+1];
+//! 3. the rewards (eqs. 28-29) use the step's EE, the collision flags and d_cs at q[t+1], and
+//!    the terminal penalty when t + 1 = T;
+//! 4. G[t+1] and A[t+1] are computed, ready for the next observation.
+
+use std::sync::Arc;
+
+use nalgebra::Vector2;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::action::{Action, ActionSpace};
+use crate::association::{self, UNASSOCIATED};
+use crate::channel::GainMatrix;
+use crate::config::{AssociationScheme, EeObjective, Scenario};
+use crate::energy;
+use crate::error::{ConfigError, ModelError};
+use crate::lora::{LinkMetrics, LinkParams};
+use crate::mobility::Mobility;
+use crate::observation::{ObservationLayout, StateLayout};
+use crate::reward::{self, RewardInputs};
+use crate::rng::{self, Purpose};
+
+/// A scenario compiled once: tables, layouts, ED placement and start positions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    pub scenario: Scenario,
+    pub link: LinkParams,
+    pub mobility: Mobility,
+    pub actions: ActionSpace,
+    pub obs: ObservationLayout,
+    pub state: StateLayout,
+    /// ED positions g_v.
+    pub eds: Vec<Vector2<f64>>,
+    /// UAV start positions q_u^init.
+    pub starts: Vec<Vector2<f64>>,
+    /// Area diagonal in metres (d_cs normalisation).
+    pub diagonal_m: f64,
+    /// Index of the ablation's fixed SF and TP in the action tables.
+    pub fixed_sf_idx: usize,
+    pub fixed_tp_idx: usize,
+}
+
+/// ED positions: the configured ones, else uniform in the area from the scenario seed (note 13).
+pub fn place_eds(sc: &Scenario) -> Vec<Vector2<f64>> {
+    if !sc.ed.positions.is_empty() {
+        return sc
+            .ed
+            .positions
+            .iter()
+            .map(|p| Vector2::new(p[0], p[1]))
+            .collect();
+    }
+    let mut r = rng::stream(sc.seed, Purpose::EdPlacement, 0, 0, 0);
+    (0..sc.ed.count)
+        .map(|_| {
+            Vector2::new(
+                r.gen_range(0.0..=sc.area.x_max_m),
+                r.gen_range(0.0..=sc.area.y_max_m),
+            )
+        })
+        .collect()
+}
+
+/// UAV start positions: the configured ones, else spread evenly along the L of the edges
+/// x = 0 and y = 0 (from (0, y_max) through the origin to (x_max, 0)), endpoints excluded
+/// (note 13).
+pub fn start_positions(sc: &Scenario) -> Vec<Vector2<f64>> {
+    if !sc.uav.start.is_empty() {
+        return sc
+            .uav
+            .start
+            .iter()
+            .map(|p| Vector2::new(p[0], p[1]))
+            .collect();
+    }
+    let (xm, ym) = (sc.area.x_max_m, sc.area.y_max_m);
+    let n = sc.uav.count;
+    (0..n)
+        .map(|k| {
+            let s = (xm + ym) * (k + 1) as f64 / (n + 1) as f64;
+            if s <= ym {
+                Vector2::new(0.0, ym - s)
+            } else {
+                Vector2::new(s - ym, 0.0)
+            }
+        })
+        .collect()
+}
+
+impl Model {
+    /// Compiles a validated scenario.
+    pub fn new(scenario: Scenario) -> Result<Model, ConfigError> {
+        scenario.validate()?;
+        let sc = &scenario;
+        let index_of = |key: &str, found: Option<usize>| {
+            found.ok_or_else(|| ConfigError::invalid(key, "is not in its action table"))
+        };
+        let fixed_sf_idx = index_of(
+            "ablation.fixed_sf",
+            sc.lora
+                .spreading_factors
+                .iter()
+                .position(|&s| s == sc.ablation.fixed_sf),
+        )?;
+        let fixed_tp_idx = index_of(
+            "ablation.fixed_tp_dbm",
+            sc.lora
+                .tp_dbm
+                .iter()
+                .position(|&p| p == sc.ablation.fixed_tp_dbm),
+        )?;
+        Ok(Model {
+            link: LinkParams::new(sc),
+            mobility: Mobility::new(sc),
+            actions: ActionSpace::new(sc),
+            obs: ObservationLayout::new(sc),
+            state: StateLayout {
+                n_uavs: sc.uav.count,
+                n_eds: sc.ed.count,
+            },
+            eds: place_eds(sc),
+            starts: start_positions(sc),
+            diagonal_m: sc.area.x_max_m.hypot(sc.area.y_max_m),
+            fixed_sf_idx,
+            fixed_tp_idx,
+            scenario,
+        })
+    }
+
+    /// U.
+    pub fn n_uavs(&self) -> usize {
+        self.scenario.uav.count
+    }
+
+    /// V.
+    pub fn n_eds(&self) -> usize {
+        self.scenario.ed.count
+    }
+
+    /// T.
+    pub fn steps(&self) -> usize {
+        self.scenario.time.steps
+    }
+
+    /// The SF index a UAV uses for an action index (the fixed-SF ablation overrides it).
+    pub fn effective_sf(&self, sf_idx: usize) -> usize {
+        if self.scenario.ablation.fix_sf {
+            self.fixed_sf_idx
+        } else {
+            sf_idx
+        }
+    }
+
+    /// The TP index a UAV uses for an action index (the fixed-TP ablation overrides it).
+    pub fn effective_tp(&self, tp_idx: usize) -> usize {
+        if self.scenario.ablation.fix_tp {
+            self.fixed_tp_idx
+        } else {
+            tp_idx
+        }
+    }
+
+    /// Whether a UAV at `pos` is within the arrival radius of the CS (Xi_u, note 12).
+    pub fn arrived(&self, pos: &Vector2<f64>) -> bool {
+        (pos - self.mobility.cs).norm() <= self.scenario.uav.arrival_radius_m
+    }
+}
+
+/// Everything one step produced, per UAV where it is a vector (buffers reused across steps).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StepMetrics {
+    /// The step index t (0-based) whose links these are.
+    pub t: usize,
+    /// q_u[t]: the positions the step's gains, association and rates were computed at.
+    pub pos: Vec<Vector2<f64>>,
+    /// The speed each UAV flew this step after constraint handling, m/s.
+    pub speed_mps: Vec<f64>,
+    /// Action indices applied after ablations and clamping.
+    pub direction_idx: Vec<usize>,
+    pub speed_idx: Vec<usize>,
+    pub sf_idx: Vec<usize>,
+    pub tp_idx: Vec<usize>,
+    /// Propulsion power of the move, W.
+    pub p_prop_w: Vec<f64>,
+    /// The links of step t.
+    pub links: LinkMetrics,
+    /// sum_u lambda_u zeta_u[t], bit/J (one term of eq. 22).
+    pub ee_sys: f64,
+    /// Total decoded rate over total ED power, bit/J.
+    pub ee_global: f64,
+    /// D_safe,u[t].
+    pub collision: Vec<bool>,
+    /// d_cs,u after the move, m.
+    pub d_cs_m: Vec<f64>,
+    /// Xi_u after the move.
+    pub arrived: Vec<bool>,
+    /// R_u (eq. 28).
+    pub reward: Vec<f64>,
+    /// r[t] (eq. 29).
+    pub team_reward: f64,
+    /// t + 1 = T.
+    pub done: bool,
+}
+
+impl StepMetrics {
+    fn new(n_uavs: usize, n_eds: usize) -> Self {
+        StepMetrics {
+            pos: vec![Vector2::zeros(); n_uavs],
+            speed_mps: vec![0.0; n_uavs],
+            direction_idx: vec![0; n_uavs],
+            speed_idx: vec![0; n_uavs],
+            sf_idx: vec![0; n_uavs],
+            tp_idx: vec![0; n_uavs],
+            p_prop_w: vec![0.0; n_uavs],
+            links: LinkMetrics::new(n_uavs, n_eds),
+            collision: vec![false; n_uavs],
+            d_cs_m: vec![0.0; n_uavs],
+            arrived: vec![false; n_uavs],
+            reward: vec![0.0; n_uavs],
+            ..Default::default()
+        }
+    }
+}
+
+/// Figures of a whole episode (the `glo episode --json` summary).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EpisodeSummary {
+    /// Time average of sum_u lambda_u zeta_u[t], Mbit/J (note 6's headline).
+    pub ee_mbit_per_j: f64,
+    /// EE_sys of eq. 22 as written (a sum over time), bit/J.
+    pub ee_sys_sum_bit_per_j: f64,
+    /// Total decoded bits over total ED energy, Mbit/J (note 15).
+    pub ee_global_mbit_per_j: f64,
+    /// Time average of the total transmit power of associated EDs, W.
+    pub ed_tx_power_w: f64,
+    /// Time average of the number of associated EDs (all UAVs).
+    pub associated_mean: f64,
+    /// Time average of the number of decoded links (all UAVs).
+    pub decoded_mean: f64,
+    /// Time average of the number of EDs each UAV serves (an idle gateway shows here).
+    pub associated_mean_per_uav: Vec<f64>,
+    /// Sum over time of the team reward r[t].
+    pub reward_sum: f64,
+    /// Number of (UAV, step) safety-distance violations.
+    pub collisions: u64,
+    /// UAVs within the arrival radius of the CS at t = T.
+    pub arrived: usize,
+    pub steps: usize,
+}
+
+/// Running sums behind an `EpisodeSummary`.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct SummaryAcc {
+    ee_sys_sum: f64,
+    bits: f64,
+    energy_j: f64,
+    tx_power_sum: f64,
+    associated_sum: f64,
+    decoded_sum: f64,
+    associated_per_uav: Vec<f64>,
+    reward_sum: f64,
+    collisions: u64,
+    arrived: usize,
+    steps: usize,
+}
+
+impl SummaryAcc {
+    fn reset(&mut self, n_uavs: usize) {
+        *self = SummaryAcc {
+            associated_per_uav: vec![0.0; n_uavs],
+            ..Default::default()
+        };
+    }
+
+    fn add(&mut self, m: &StepMetrics, dt: f64) {
+        let l = &m.links;
+        self.ee_sys_sum += m.ee_sys;
+        self.bits += l.rate_bps.iter().sum::<f64>() * dt;
+        self.energy_j += l.ed_power_w.iter().sum::<f64>() * dt;
+        self.tx_power_sum += l.ed_tx_power_w.iter().sum::<f64>();
+        for (acc, &a) in self.associated_per_uav.iter_mut().zip(&l.associated) {
+            *acc += f64::from(a);
+        }
+        self.associated_sum += l.associated.iter().map(|&a| f64::from(a)).sum::<f64>();
+        self.decoded_sum += l.decoded.iter().map(|&a| f64::from(a)).sum::<f64>();
+        self.reward_sum += m.team_reward;
+        self.collisions += m.collision.iter().filter(|&&c| c).count() as u64;
+        self.steps += 1;
+        if m.done {
+            self.arrived = m.arrived.iter().filter(|&&a| a).count();
+        }
+    }
+
+    fn summary(&self) -> EpisodeSummary {
+        let n = self.steps.max(1) as f64;
+        EpisodeSummary {
+            ee_mbit_per_j: self.ee_sys_sum / n / 1e6,
+            ee_sys_sum_bit_per_j: self.ee_sys_sum,
+            ee_global_mbit_per_j: energy::uav_energy_efficiency(self.bits, self.energy_j) / 1e6,
+            ed_tx_power_w: self.tx_power_sum / n,
+            associated_mean: self.associated_sum / n,
+            decoded_mean: self.decoded_sum / n,
+            associated_mean_per_uav: self.associated_per_uav.iter().map(|a| a / n).collect(),
+            reward_sum: self.reward_sum,
+            collisions: self.collisions,
+            arrived: self.arrived,
+            steps: self.steps,
+        }
+    }
+}
+
+/// One environment: the state of one episode and the buffers to step it without allocating.
+#[derive(Debug, Clone)]
+pub struct Env {
+    model: Arc<Model>,
+    env_index: u64,
+    episode: u64,
+    t: usize,
+    pos: Vec<Vector2<f64>>,
+    p_prop: Vec<f64>,
+    gains: GainMatrix,
+    assoc: Vec<i32>,
+    assoc_used: Vec<i32>,
+    load: Vec<usize>,
+    assoc_rng: ChaCha8Rng,
+    noise_rngs: Vec<ChaCha8Rng>,
+    last: StepMetrics,
+    acc: SummaryAcc,
+}
+
+impl Env {
+    /// Environment number `env_index` of a scenario, at the start of its episode 0.
+    pub fn new(model: Arc<Model>, env_index: u64) -> Env {
+        let (u, v) = (model.n_uavs(), model.n_eds());
+        let seed = model.scenario.seed;
+        let mut env = Env {
+            env_index,
+            episode: 0,
+            t: 0,
+            pos: model.starts.clone(),
+            p_prop: vec![0.0; u],
+            gains: GainMatrix::new(u, v),
+            assoc: vec![UNASSOCIATED; v],
+            assoc_used: vec![UNASSOCIATED; v],
+            load: vec![0; u],
+            assoc_rng: rng::stream(seed, Purpose::Association, env_index, 0, 0),
+            noise_rngs: (0..u)
+                .map(|k| rng::stream(seed, Purpose::ObservationNoise, env_index, 0, k as u64))
+                .collect(),
+            last: StepMetrics::new(u, v),
+            acc: SummaryAcc::default(),
+            model,
+        };
+        env.reset_to(0);
+        env
+    }
+
+    /// Starts the next episode.
+    pub fn reset(&mut self) {
+        self.reset_to(self.episode + 1);
+    }
+
+    /// Starts episode number `episode` (its random streams are fixed by the number).
+    pub fn reset_to(&mut self, episode: u64) {
+        let m = &self.model;
+        let seed = m.scenario.seed;
+        self.episode = episode;
+        self.t = 0;
+        self.pos.copy_from_slice(&m.starts);
+        let hover = m.mobility.power_w[0];
+        self.p_prop.iter_mut().for_each(|p| *p = hover);
+        self.assoc_rng = rng::stream(seed, Purpose::Association, self.env_index, episode, 0);
+        for (k, r) in self.noise_rngs.iter_mut().enumerate() {
+            *r = rng::stream(
+                seed,
+                Purpose::ObservationNoise,
+                self.env_index,
+                episode,
+                k as u64,
+            );
+        }
+        self.acc.reset(m.n_uavs());
+        self.update_channel();
+    }
+
+    /// G[t] and A[t] at the current positions (eqs. 8-10, 27, Algorithm 1 or its ablations).
+    fn update_channel(&mut self) {
+        let m = &*self.model;
+        let h = m.scenario.uav.altitude_m;
+        self.gains.fill(&m.scenario.channel, h, &self.pos, &m.eds);
+        let cfg = &m.scenario.association;
+        match cfg.scheme {
+            AssociationScheme::Gain => {
+                association::gain_based(
+                    cfg,
+                    h,
+                    &self.gains,
+                    &self.pos,
+                    &m.eds,
+                    &mut self.load,
+                    &mut self.assoc,
+                )
+                .expect("the model's own gains are finite and positive");
+            }
+            AssociationScheme::Fixed if self.t > 0 => {}
+            AssociationScheme::Fixed => {
+                association::gain_based(
+                    cfg,
+                    h,
+                    &self.gains,
+                    &self.pos,
+                    &m.eds,
+                    &mut self.load,
+                    &mut self.assoc,
+                )
+                .expect("the model's own gains are finite and positive");
+            }
+            AssociationScheme::Random => association::random(
+                cfg,
+                h,
+                &self.pos,
+                &m.eds,
+                &mut self.assoc_rng,
+                &mut self.load,
+                &mut self.assoc,
+            ),
+        }
+    }
+
+    /// Steps the episode with one action per UAV; returns what the step produced.
+    pub fn step(&mut self, actions: &[Action]) -> Result<&StepMetrics, ModelError> {
+        let m = Arc::clone(&self.model);
+        let n = m.n_uavs();
+        if actions.len() != n {
+            return Err(ModelError::Shape {
+                what: "actions (one per UAV)",
+                expected: n,
+                got: actions.len(),
+            });
+        }
+        if self.t >= m.steps() {
+            return Err(ModelError::EpisodeOver(self.t));
+        }
+        for (u, a) in actions.iter().enumerate() {
+            m.actions.check(u, a)?;
+        }
+        let last = &mut self.last;
+        last.t = self.t;
+        last.pos.copy_from_slice(&self.pos);
+        for (u, a) in actions.iter().enumerate() {
+            last.direction_idx[u] = a.direction;
+            last.speed_idx[u] = a.speed;
+            last.sf_idx[u] = m.effective_sf(a.sf);
+            last.tp_idx[u] = m.effective_tp(a.tp);
+        }
+        // 1. Links of step t (eqs. 18-22).
+        last.links.compute(
+            &m.link,
+            &self.gains,
+            &self.assoc,
+            &last.sf_idx,
+            &last.tp_idx,
+        );
+        last.ee_sys = energy::system_energy_efficiency(&last.links.zeta);
+        last.ee_global =
+            energy::global_energy_efficiency(&last.links.rate_bps, &last.links.ed_power_w);
+        std::mem::swap(&mut self.assoc, &mut self.assoc_used);
+        if m.scenario.association.scheme == AssociationScheme::Fixed {
+            self.assoc.copy_from_slice(&self.assoc_used);
+        }
+        // 2. Moves (eqs. 1-7, 24).
+        m.mobility.move_uavs(
+            &mut self.pos,
+            &last.direction_idx,
+            &mut last.speed_idx,
+            &mut last.collision,
+        );
+        self.t += 1;
+        last.done = self.t == m.steps();
+        let d_safe = m.scenario.uav.d_safe_m;
+        for u in 0..n {
+            let s = last.speed_idx[u];
+            last.speed_mps[u] = m.mobility.speeds_mps[s];
+            last.p_prop_w[u] = m.mobility.power_w[s];
+            self.p_prop[u] = last.p_prop_w[u];
+            let close = (0..n).any(|w| w != u && (self.pos[w] - self.pos[u]).norm() < d_safe);
+            last.collision[u] |= close;
+            last.d_cs_m[u] = (self.pos[u] - m.mobility.cs).norm();
+            last.arrived[u] = m.arrived(&self.pos[u]);
+        }
+        // 3. Rewards (eqs. 28-29).
+        let ee = match m.scenario.reward.ee_objective {
+            EeObjective::WeightedSum => last.ee_sys,
+            EeObjective::Global => last.ee_global,
+        };
+        for u in 0..n {
+            last.reward[u] = reward::agent_reward(
+                &m.scenario.reward,
+                m.diagonal_m,
+                &RewardInputs {
+                    decoded: last.links.decoded[u],
+                    ee_bit_per_j: ee,
+                    collision: last.collision[u],
+                    d_cs_m: last.d_cs_m[u],
+                    last_step: last.done,
+                    arrived: last.arrived[u],
+                },
+            );
+        }
+        last.team_reward = reward::team_reward(&last.reward);
+        self.acc.add(last, m.scenario.dt());
+        // 4. G[t+1], A[t+1].
+        self.update_channel();
+        Ok(&self.last)
+    }
+
+    /// Writes every UAV's observation o_u[t], U x obs_dim, into `out`.
+    pub fn write_observations(&mut self, out: &mut [f32]) {
+        let m = &*self.model;
+        let d = m.obs.dim();
+        debug_assert_eq!(out.len(), d * m.n_uavs());
+        for (u, chunk) in out.chunks_exact_mut(d).enumerate() {
+            let (assoc, gains, eds) = (&self.assoc, &self.gains, &m.eds);
+            let mine = assoc
+                .iter()
+                .enumerate()
+                .filter(move |&(_, &a)| a == u as i32)
+                .map(move |(v, _)| (eds[v], gains.get_db(u, v)));
+            let others = self
+                .pos
+                .iter()
+                .enumerate()
+                .filter(move |&(w, _)| w != u)
+                .map(|(_, q)| *q);
+            m.obs.write(
+                chunk,
+                &self.pos[u],
+                self.p_prop[u],
+                self.t,
+                mine,
+                others,
+                Some(&mut self.noise_rngs[u]),
+            );
+        }
+    }
+
+    /// Every UAV's observation as one vector (U x obs_dim, row-major).
+    pub fn observations(&mut self) -> Vec<f32> {
+        let mut out = vec![0.0; self.model.obs.dim() * self.model.n_uavs()];
+        self.write_observations(&mut out);
+        out
+    }
+
+    /// Writes the global state s[t] into `out`.
+    pub fn write_state(&self, out: &mut [f32]) {
+        let m = &*self.model;
+        m.state.write(
+            &m.obs,
+            out,
+            &self.pos,
+            &m.eds,
+            &self.p_prop,
+            &self.gains.db,
+            self.t,
+        );
+    }
+
+    /// The global state s[t] as a vector.
+    pub fn state(&self) -> Vec<f32> {
+        let mut out = vec![0.0; self.model.state.dim()];
+        self.write_state(&mut out);
+        out
+    }
+
+    pub fn model(&self) -> &Arc<Model> {
+        &self.model
+    }
+    /// The current step t.
+    pub fn t(&self) -> usize {
+        self.t
+    }
+    pub fn episode(&self) -> u64 {
+        self.episode
+    }
+    pub fn env_index(&self) -> u64 {
+        self.env_index
+    }
+    /// Whether t = T.
+    pub fn done(&self) -> bool {
+        self.t >= self.model.steps()
+    }
+    /// q_u[t].
+    pub fn positions(&self) -> &[Vector2<f64>] {
+        &self.pos
+    }
+    /// kappa_u[t], the propulsion power of each UAV's last move (hover at t = 0).
+    pub fn propulsion_power(&self) -> &[f64] {
+        &self.p_prop
+    }
+    /// G[t].
+    pub fn gains(&self) -> &GainMatrix {
+        &self.gains
+    }
+    /// A[t]: the UAV of each ED, -1 for none.
+    pub fn association(&self) -> &[i32] {
+        &self.assoc
+    }
+    /// The association the last step's links used.
+    pub fn association_used(&self) -> &[i32] {
+        &self.assoc_used
+    }
+    /// What the last step produced.
+    pub fn last(&self) -> &StepMetrics {
+        &self.last
+    }
+    /// Figures of the episode so far.
+    pub fn summary(&self) -> EpisodeSummary {
+        self.acc.summary()
+    }
+}

@@ -1,0 +1,133 @@
+//! Cone-constrained mobility (Sec. III-A, eqs. 1-7) and the constraint handling of Algorithm 2.
+
+use nalgebra::Vector2;
+
+use crate::config::Scenario;
+use crate::propulsion;
+
+/// The discretised movement tables and the constants of the constraints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mobility {
+    /// theta values in radians: -beta/2, -beta/2 + beta/N, ..., +beta/2.
+    pub directions_rad: Vec<f64>,
+    /// Speeds in m/s: 0, S_max/M, ..., S_max.
+    pub speeds_mps: Vec<f64>,
+    /// Whether each speed needs no more than P_max (eq. 25 constraint).
+    pub feasible: Vec<bool>,
+    /// Propulsion power at each speed, W.
+    pub power_w: Vec<f64>,
+    pub dt_s: f64,
+    pub area: [f64; 2],
+    pub cs: Vector2<f64>,
+    pub d_safe_m: f64,
+    pub static_uavs: bool,
+}
+
+impl Mobility {
+    /// The tables of a scenario.
+    pub fn new(sc: &Scenario) -> Self {
+        let m = &sc.mobility;
+        let beta = m.cone_deg.to_radians();
+        let directions_rad = (0..=m.direction_steps)
+            .map(|i| -beta / 2.0 + beta * i as f64 / m.direction_steps as f64)
+            .collect();
+        let speeds_mps: Vec<f64> = (0..=m.speed_steps)
+            .map(|i| sc.uav.s_max_mps * i as f64 / m.speed_steps as f64)
+            .collect();
+        let power_w: Vec<f64> = speeds_mps
+            .iter()
+            .map(|&s| propulsion::power(&sc.propulsion, s))
+            .collect();
+        let feasible = power_w
+            .iter()
+            .map(|&p| p <= sc.propulsion.p_max_w)
+            .collect();
+        Mobility {
+            directions_rad,
+            speeds_mps,
+            feasible,
+            power_w,
+            dt_s: sc.dt(),
+            area: [sc.area.x_max_m, sc.area.y_max_m],
+            cs: Vector2::new(sc.uav.cs[0], sc.uav.cs[1]),
+            d_safe_m: sc.uav.d_safe_m,
+            static_uavs: sc.ablation.static_uavs,
+        }
+    }
+
+    /// The fastest feasible speed index not above `speed` (P_max clamping, note 7).
+    pub fn clamp_speed(&self, speed: usize) -> usize {
+        (0..=speed).rev().find(|&i| self.feasible[i]).unwrap_or(0)
+    }
+
+    /// The fastest feasible speed in m/s.
+    pub fn max_feasible_speed_mps(&self) -> f64 {
+        self.speeds_mps[self.clamp_speed(self.speeds_mps.len() - 1)]
+    }
+}
+
+/// Heading theta_ref = atan2(y_cs - y, x_cs - x) - theta in radians (eq. 1 with atan2, note 8).
+pub fn heading(pos: &Vector2<f64>, cs: &Vector2<f64>, theta: f64) -> f64 {
+    let d = cs - pos;
+    d.y.atan2(d.x) - theta
+}
+
+/// Next position q + s dt (cos theta_ref, sin theta_ref) (eq. 2).
+pub fn advance(pos: &Vector2<f64>, heading: f64, speed_mps: f64, dt_s: f64) -> Vector2<f64> {
+    pos + Vector2::new(heading.cos(), heading.sin()) * (speed_mps * dt_s)
+}
+
+/// The position clipped to the area [0, x_max] x [0, y_max] (eqs. 4-5).
+pub fn clip_to_area(p: Vector2<f64>, area: [f64; 2]) -> Vector2<f64> {
+    Vector2::new(p.x.clamp(0.0, area[0]), p.y.clamp(0.0, area[1]))
+}
+
+/// Horizontal distance d_{u,u'} between two UAVs (eq. 7).
+pub fn uav_distance(a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
+    (a - b).norm()
+}
+
+impl Mobility {
+    /// Moves every UAV one step (eq. 2) in index order, enforcing eqs. 3-6 and P_max the way
+    /// Algorithm 2 "reinitialises" a violating action: the speed is clamped to the fastest
+    /// feasible one, positions are clipped to the area, and a move that would come closer than
+    /// D_safe to another UAV (already moved ones at their new position) is slowed step by step,
+    /// down to hovering. `speed_idx` is updated to the speed applied; `violated[u]` says whether
+    /// u's requested move broke the safety distance.
+    pub fn move_uavs(
+        &self,
+        pos: &mut [Vector2<f64>],
+        direction_idx: &[usize],
+        speed_idx: &mut [usize],
+        violated: &mut [bool],
+    ) {
+        let n = pos.len();
+        for u in 0..n {
+            violated[u] = false;
+            let mut s = if self.static_uavs {
+                0
+            } else {
+                self.clamp_speed(speed_idx[u])
+            };
+            let h = heading(&pos[u], &self.cs, self.directions_rad[direction_idx[u]]);
+            let here = pos[u];
+            let next = loop {
+                let cand =
+                    clip_to_area(advance(&here, h, self.speeds_mps[s], self.dt_s), self.area);
+                let safe = (0..n)
+                    .filter(|&w| w != u)
+                    .all(|w| uav_distance(&cand, &pos[w]) >= self.d_safe_m);
+                if safe || s == 0 {
+                    if !safe {
+                        violated[u] = true;
+                    }
+                    break if safe { cand } else { here };
+                }
+                violated[u] = true;
+                s = (0..s).rev().find(|&i| self.feasible[i]).unwrap_or(0);
+            };
+            pos[u] = next;
+            speed_idx[u] = s;
+        }
+    }
+}

@@ -1,0 +1,284 @@
+//! The per-agent observation o_u[t] (eq. 35, "observation space" of Sec. V) and the global state
+//! s[t] of the centralised critic, as fixed-size normalised vectors (note 10, note 11).
+//!
+//! The same builder serves the training environment and a deployed gateway: it takes only what
+//! UAV u can observe (its own pose and propulsion power, its associated EDs' positions and gains,
+//! the other UAVs' positions, the mission clock).
+
+use nalgebra::Vector2;
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::config::Scenario;
+
+/// Version of the observation layout; bump it whenever the layout or a normalisation changes.
+pub const OBSERVATION_VERSION: u32 = 1;
+
+/// Features of one associated-ED slot: x, y, gain, present.
+pub const ED_SLOT: usize = 4;
+/// Features of one neighbour slot: x, y, present.
+pub const NEIGHBOUR_SLOT: usize = 3;
+
+/// One named block of the observation vector.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Field {
+    pub name: String,
+    pub offset: usize,
+    pub len: usize,
+    /// How the raw value is normalised.
+    pub normalisation: String,
+}
+
+/// Where each feature of o_u sits, and how it is normalised.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObservationLayout {
+    pub version: u32,
+    pub n_uavs: usize,
+    /// Lambda_max: number of ED slots.
+    pub ed_slots: usize,
+    pub mission_clock: bool,
+    pub area: [f64; 2],
+    pub cs: [f64; 2],
+    pub p_max_w: f64,
+    pub gain_db_center: f64,
+    pub gain_db_scale: f64,
+    pub sensing_radius_m: f64,
+    pub steps: usize,
+    /// Std-dev of the noise added to observed gain features (0: none).
+    pub gain_noise_std: f64,
+}
+
+impl ObservationLayout {
+    /// The layout of a scenario.
+    pub fn new(sc: &Scenario) -> Self {
+        ObservationLayout {
+            version: OBSERVATION_VERSION,
+            n_uavs: sc.uav.count,
+            ed_slots: sc.association.quota,
+            mission_clock: sc.observation.mission_clock,
+            area: [sc.area.x_max_m, sc.area.y_max_m],
+            cs: sc.uav.cs,
+            p_max_w: sc.propulsion.p_max_w,
+            gain_db_center: sc.observation.gain_db_center,
+            gain_db_scale: sc.observation.gain_db_scale,
+            sensing_radius_m: sc.observation.sensing_radius_m,
+            steps: sc.time.steps,
+            gain_noise_std: if sc.observation.noisy_gains {
+                sc.observation.gain_noise_var.sqrt()
+            } else {
+                0.0
+            },
+        }
+    }
+
+    /// Offset of the first ED slot.
+    pub const ED_OFFSET: usize = 5;
+
+    /// Offset of the first neighbour slot.
+    pub fn neighbour_offset(&self) -> usize {
+        Self::ED_OFFSET + ED_SLOT * self.ed_slots
+    }
+
+    /// Offset of the mission clock feature (when on).
+    pub fn clock_offset(&self) -> usize {
+        self.neighbour_offset() + NEIGHBOUR_SLOT * (self.n_uavs - 1)
+    }
+
+    /// Length of o_u: 5 + 4 Lambda_max + 3 (U - 1) (+ 1 with the mission clock).
+    pub fn dim(&self) -> usize {
+        self.clock_offset() + usize::from(self.mission_clock)
+    }
+
+    /// The named blocks, for model cards and for anyone decoding an observation.
+    pub fn fields(&self) -> Vec<Field> {
+        let f = |name: &str, offset, len, norm: &str| Field {
+            name: name.into(),
+            offset,
+            len,
+            normalisation: norm.into(),
+        };
+        let mut v = vec![
+            f("own_position", 0, 2, "2 q / area - 1"),
+            f("propulsion_power", 2, 1, "P_prop / P_max"),
+            f("cs_position", 3, 2, "2 q_cs / area - 1"),
+            f(
+                "associated_eds",
+                Self::ED_OFFSET,
+                ED_SLOT * self.ed_slots,
+                "per slot [2 x / area - 1, 2 y / area - 1, (G_dB - gain_db_center) / gain_db_scale (+ noise), present], ED index order, zero-padded",
+            ),
+            f(
+                "neighbours",
+                self.neighbour_offset(),
+                NEIGHBOUR_SLOT * (self.n_uavs - 1),
+                "per slot [2 x / area - 1, 2 y / area - 1, present] for other UAVs within sensing_radius_m, UAV index order, zero-padded",
+            ),
+        ];
+        if self.mission_clock {
+            v.push(f("remaining_time", self.clock_offset(), 1, "(T - t) / T"));
+        }
+        v
+    }
+
+    /// Normalised coordinate: 2 x / x_max - 1.
+    #[inline]
+    pub fn norm_x(&self, x: f64) -> f32 {
+        (2.0 * x / self.area[0] - 1.0) as f32
+    }
+
+    /// Normalised coordinate: 2 y / y_max - 1.
+    #[inline]
+    pub fn norm_y(&self, y: f64) -> f32 {
+        (2.0 * y / self.area[1] - 1.0) as f32
+    }
+
+    /// Normalised gain: (G_dB - center) / scale.
+    #[inline]
+    pub fn norm_gain_db(&self, gain_db: f64) -> f32 {
+        ((gain_db - self.gain_db_center) / self.gain_db_scale) as f32
+    }
+
+    /// The gain in dB of a normalised gain feature (inverse of `norm_gain_db`).
+    #[inline]
+    pub fn denorm_gain_db(&self, feature: f32) -> f64 {
+        feature as f64 * self.gain_db_scale + self.gain_db_center
+    }
+
+    /// The position of a pair of normalised coordinates (inverse of `norm_x`, `norm_y`).
+    #[inline]
+    pub fn denorm_position(&self, fx: f32, fy: f32) -> Vector2<f64> {
+        Vector2::new(
+            (fx as f64 + 1.0) * self.area[0] / 2.0,
+            (fy as f64 + 1.0) * self.area[1] / 2.0,
+        )
+    }
+
+    /// Writes o_u[t] (eq. 35) into `out` (length `dim()`): own position, propulsion power kappa_u,
+    /// CS, up to Lambda_max associated EDs `(position, gain in dB)`, the other UAVs
+    /// (`others`, all of them: those beyond the sensing radius are left out here), and the
+    /// remaining time. With `noise`, N(0, sigma_G^2) is added to each present gain feature.
+    #[allow(clippy::too_many_arguments)]
+    pub fn write<R: Rng>(
+        &self,
+        out: &mut [f32],
+        pos: &Vector2<f64>,
+        p_prop_w: f64,
+        t: usize,
+        eds: impl Iterator<Item = (Vector2<f64>, f64)>,
+        others: impl Iterator<Item = Vector2<f64>>,
+        noise: Option<&mut R>,
+    ) {
+        debug_assert_eq!(out.len(), self.dim());
+        out.fill(0.0);
+        out[0] = self.norm_x(pos.x);
+        out[1] = self.norm_y(pos.y);
+        out[2] = (p_prop_w / self.p_max_w) as f32;
+        out[3] = self.norm_x(self.cs[0]);
+        out[4] = self.norm_y(self.cs[1]);
+        let mut n_eds = 0;
+        for (g, gain_db) in eds.take(self.ed_slots) {
+            let o = Self::ED_OFFSET + ED_SLOT * n_eds;
+            out[o] = self.norm_x(g.x);
+            out[o + 1] = self.norm_y(g.y);
+            out[o + 2] = self.norm_gain_db(gain_db);
+            out[o + 3] = 1.0;
+            n_eds += 1;
+        }
+        if let Some(rng) = noise {
+            if self.gain_noise_std > 0.0 {
+                let normal = Normal::new(0.0, self.gain_noise_std).expect("std is finite and >= 0");
+                for k in 0..n_eds {
+                    out[Self::ED_OFFSET + ED_SLOT * k + 2] += normal.sample(rng) as f32;
+                }
+            }
+        }
+        let base = self.neighbour_offset();
+        let r2 = self.sensing_radius_m * self.sensing_radius_m;
+        let mut k = 0;
+        for q in others {
+            if k + 1 >= self.n_uavs {
+                break;
+            }
+            if (q - pos).norm_squared() <= r2 {
+                let o = base + NEIGHBOUR_SLOT * k;
+                out[o] = self.norm_x(q.x);
+                out[o + 1] = self.norm_y(q.y);
+                out[o + 2] = 1.0;
+                k += 1;
+            }
+        }
+        if self.mission_clock {
+            out[self.clock_offset()] = (self.steps.saturating_sub(t)) as f32 / self.steps as f32;
+        }
+    }
+
+    /// Own position of an observation (decoded).
+    pub fn own_position(&self, obs: &[f32]) -> Vector2<f64> {
+        self.denorm_position(obs[0], obs[1])
+    }
+
+    /// The (position, gain dB) of each present ED slot of an observation (decoded).
+    pub fn observed_eds<'a>(
+        &'a self,
+        obs: &'a [f32],
+    ) -> impl Iterator<Item = (Vector2<f64>, f64)> + 'a {
+        (0..self.ed_slots).filter_map(move |k| {
+            let o = Self::ED_OFFSET + ED_SLOT * k;
+            (obs[o + 3] > 0.5).then(|| {
+                (
+                    self.denorm_position(obs[o], obs[o + 1]),
+                    self.denorm_gain_db(obs[o + 2]),
+                )
+            })
+        })
+    }
+}
+
+/// Layout of the global state s[t] (note 11).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StateLayout {
+    pub n_uavs: usize,
+    pub n_eds: usize,
+}
+
+impl StateLayout {
+    /// Length of s[t]: 2U + 2V + U + UV + 2 + 1.
+    pub fn dim(&self) -> usize {
+        let (u, v) = (self.n_uavs, self.n_eds);
+        2 * u + 2 * v + u + u * v + 3
+    }
+
+    /// Writes s[t]: all UAV positions, all ED positions, all propulsion powers, the gain matrix
+    /// (normalised dB, row-major U x V), the CS and t / T, normalised as in `ObservationLayout`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn write(
+        &self,
+        obs: &ObservationLayout,
+        out: &mut [f32],
+        uavs: &[Vector2<f64>],
+        eds: &[Vector2<f64>],
+        p_prop_w: &[f64],
+        gains_db: &[f64],
+        t: usize,
+    ) {
+        debug_assert_eq!(out.len(), self.dim());
+        let mut i = 0;
+        for q in uavs.iter().chain(eds.iter()) {
+            out[i] = obs.norm_x(q.x);
+            out[i + 1] = obs.norm_y(q.y);
+            i += 2;
+        }
+        for &p in p_prop_w {
+            out[i] = (p / obs.p_max_w) as f32;
+            i += 1;
+        }
+        for &g in gains_db {
+            out[i] = obs.norm_gain_db(g);
+            i += 1;
+        }
+        out[i] = obs.norm_x(obs.cs[0]);
+        out[i + 1] = obs.norm_y(obs.cs[1]);
+        out[i + 2] = t as f32 / obs.steps as f32;
+    }
+}

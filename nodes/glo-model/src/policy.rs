@@ -1,0 +1,359 @@
+//! Non-learning policies, as decentralised agents: each UAV decides from its own observation
+//! (eq. 35) and the static scenario a deployment knows in advance (ED positions, CS, area,
+//! quota, start positions), so a gateway node can fly them exactly as the episode runner does.
+
+use std::f64::consts::PI;
+
+use nalgebra::Vector2;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::action::Action;
+use crate::config::DistanceKind;
+use crate::env::Model;
+use crate::mobility;
+use crate::rng::{self, Purpose};
+
+/// One UAV's decision maker.
+pub trait AgentPolicy: Send {
+    /// Short name, for logs and summaries.
+    fn name(&self) -> &'static str;
+    /// Clears the agent's memory at the start of episode `episode`.
+    fn reset(&mut self, episode: u64);
+    /// This UAV's action from its own observation o_u[t].
+    fn act(&mut self, obs: &[f32]) -> Action;
+}
+
+/// The built-in policies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BuiltinPolicy {
+    Random,
+    Heuristic,
+}
+
+impl std::str::FromStr for BuiltinPolicy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "random" => Ok(BuiltinPolicy::Random),
+            "heuristic" => Ok(BuiltinPolicy::Heuristic),
+            other => Err(format!(
+                "unknown built-in policy `{other}` (random, heuristic)"
+            )),
+        }
+    }
+}
+
+/// One agent of a built-in policy for UAV `uav` of environment `env_index`.
+pub fn builtin_agent(
+    kind: BuiltinPolicy,
+    model: &Model,
+    env_index: u64,
+    uav: usize,
+) -> Box<dyn AgentPolicy> {
+    match kind {
+        BuiltinPolicy::Random => Box::new(RandomAgent::new(model, env_index, uav)),
+        BuiltinPolicy::Heuristic => Box::new(HeuristicAgent::new(model, uav)),
+    }
+}
+
+/// Uniformly random actions from the UAV's own stream (scenario seed, environment, episode, UAV).
+#[derive(Debug, Clone)]
+pub struct RandomAgent {
+    nvec: [usize; 4],
+    seed: u64,
+    env_index: u64,
+    uav: usize,
+    rng: ChaCha8Rng,
+}
+
+impl RandomAgent {
+    /// The random agent of UAV `uav`.
+    pub fn new(model: &Model, env_index: u64, uav: usize) -> Self {
+        let seed = model.scenario.seed;
+        RandomAgent {
+            nvec: model.actions.nvec,
+            seed,
+            env_index,
+            uav,
+            rng: rng::stream(seed, Purpose::RandomPolicy, env_index, 0, uav as u64),
+        }
+    }
+}
+
+impl AgentPolicy for RandomAgent {
+    fn name(&self) -> &'static str {
+        "random"
+    }
+    fn reset(&mut self, episode: u64) {
+        self.rng = rng::stream(
+            self.seed,
+            Purpose::RandomPolicy,
+            self.env_index,
+            episode,
+            self.uav as u64,
+        );
+    }
+    fn act(&mut self, _obs: &[f32]) -> Action {
+        let [a, b, c, d] = self.nvec;
+        Action {
+            direction: self.rng.gen_range(0..a),
+            speed: self.rng.gen_range(0..b),
+            sf: self.rng.gen_range(0..c),
+            tp: self.rng.gen_range(0..d),
+        }
+    }
+}
+
+/// The plan every heuristic agent computes alike from the static scenario: where each UAV
+/// hovers, when it leaves, and where near the CS it ends.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeuristicPlan {
+    pub hover: Vec<Vector2<f64>>,
+    /// Step at which each UAV leaves its hover point for the CS.
+    pub leave_at: Vec<usize>,
+    /// End point of each UAV: within the arrival radius, at least D_safe from the others.
+    pub home: Vec<Vector2<f64>>,
+}
+
+/// Angle between two directions, in [0, pi].
+fn angle_between(a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
+    let d = (a.y.atan2(a.x) - b.y.atan2(b.x)).rem_euclid(2.0 * PI);
+    d.min(2.0 * PI - d)
+}
+
+impl HeuristicPlan {
+    /// Greedy plan: UAV by UAV, hover over the grid point that covers the most EDs not yet
+    /// claimed (up to the quota), reachable inside the cone and with time to reach the CS;
+    /// claim its nearest EDs; leave just in time to reach the CS.
+    pub fn new(model: &Model) -> Self {
+        let sc = &model.scenario;
+        let n = model.n_uavs();
+        let cs = model.mobility.cs;
+        let h = sc.uav.altitude_m;
+        let r = sc.association.r_comm_m;
+        let radius = match sc.association.range_distance {
+            DistanceKind::ThreeD => (r * r - h * h).max(0.0).sqrt(),
+            DistanceKind::Horizontal => r,
+        };
+        let v_max = model.mobility.max_feasible_speed_mps();
+        let step_len = v_max * model.mobility.dt_s;
+        let half_cone = sc.mobility.cone_deg.to_radians() / 2.0;
+        let total_s = sc.time.t_total_s;
+        let home = home_points(model);
+        let mut claimed = vec![false; model.n_eds()];
+        let grid = 40usize;
+        let mut hover = Vec::with_capacity(n);
+        let mut leave_at = Vec::with_capacity(n);
+        for u in 0..n {
+            let s = model.starts[u];
+            let mut best: Option<(usize, f64, Vector2<f64>)> = None;
+            let mut near: Vec<(f64, usize)> = Vec::new();
+            for i in 0..=grid {
+                for j in 0..=grid {
+                    let p = Vector2::new(
+                        sc.area.x_max_m * i as f64 / grid as f64,
+                        sc.area.y_max_m * j as f64 / grid as f64,
+                    );
+                    let go = p - s;
+                    if go.norm() > 1e-9 {
+                        if angle_between(&go, &(cs - s)) > half_cone {
+                            continue;
+                        }
+                        if (cs - p).norm() > 1e-9 && angle_between(&go, &(cs - p)) > half_cone {
+                            continue;
+                        }
+                    }
+                    let flight = (go.norm() + (home[u] - p).norm()) / v_max.max(1e-9);
+                    if flight + 10.0 * model.mobility.dt_s > total_s {
+                        continue;
+                    }
+                    near.clear();
+                    for (v, g) in model.eds.iter().enumerate() {
+                        let d = (g - p).norm();
+                        if !claimed[v] && d <= radius {
+                            near.push((d, v));
+                        }
+                    }
+                    near.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    near.truncate(sc.association.quota);
+                    let count = near.len();
+                    let cost = near.iter().map(|x| x.0).sum::<f64>() + 1e-3 * (cs - p).norm();
+                    let better = match &best {
+                        None => true,
+                        Some((c, k, _)) => count > *c || (count == *c && cost < *k),
+                    };
+                    if better {
+                        best = Some((count, cost, p));
+                    }
+                }
+            }
+            let p = best.map_or(s, |b| b.2);
+            let mut mine: Vec<(f64, usize)> = model
+                .eds
+                .iter()
+                .enumerate()
+                .filter(|(v, g)| !claimed[*v] && (*g - p).norm() <= radius)
+                .map(|(v, g)| ((g - p).norm(), v))
+                .collect();
+            mine.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for &(_, v) in mine.iter().take(sc.association.quota) {
+                claimed[v] = true;
+            }
+            let back_steps = ((home[u] - p).norm() / step_len.max(1e-9)).ceil() as usize;
+            leave_at.push(sc.time.steps.saturating_sub(back_steps + 8));
+            hover.push(p);
+        }
+        HeuristicPlan {
+            hover,
+            leave_at,
+            home,
+        }
+    }
+}
+
+/// End points around the CS: on a circle well inside the arrival radius, spaced by more than
+/// D_safe (the CS itself for a single UAV).
+fn home_points(model: &Model) -> Vec<Vector2<f64>> {
+    let n = model.n_uavs();
+    let cs = model.mobility.cs;
+    if n == 1 {
+        return vec![cs];
+    }
+    let d_safe = model.scenario.uav.d_safe_m;
+    let chord = 1.5 * d_safe.max(1.0);
+    let r = (chord / (2.0 * (PI / n as f64).sin())).min(0.8 * model.scenario.uav.arrival_radius_m);
+    (0..n)
+        .map(|k| {
+            let a = 2.0 * PI * k as f64 / n as f64 + PI / 4.0;
+            let p = cs + Vector2::new(a.cos(), a.sin()) * r;
+            mobility::clip_to_area(p, model.mobility.area)
+        })
+        .collect()
+}
+
+/// A heuristic a competent engineer would write: fly to the planned hover point over the densest
+/// unclaimed EDs, hover there serving, leave in time to reach the CS; per gateway, a spreading
+/// factor offset by the UAV index (gateways on distinct SFs do not interfere, eq. 19) raised
+/// until every associated ED decodes, and the lowest transmit power at which they all decode.
+#[derive(Debug, Clone)]
+pub struct HeuristicAgent {
+    uav: usize,
+    t: usize,
+    hover: Vector2<f64>,
+    home: Vector2<f64>,
+    leave_at: usize,
+    directions: Vec<f64>,
+    speeds: Vec<f64>,
+    feasible: Vec<bool>,
+    dt: f64,
+    cs: Vector2<f64>,
+    obs: crate::observation::ObservationLayout,
+    thresholds_db: Vec<f64>,
+    tp_dbm: Vec<f64>,
+    noise_dbm: f64,
+}
+
+impl HeuristicAgent {
+    /// The heuristic agent of UAV `uav`.
+    pub fn new(model: &Model, uav: usize) -> Self {
+        let plan = HeuristicPlan::new(model);
+        let sc = &model.scenario;
+        HeuristicAgent {
+            uav,
+            t: 0,
+            hover: plan.hover[uav],
+            home: plan.home[uav],
+            leave_at: plan.leave_at[uav],
+            directions: model.mobility.directions_rad.clone(),
+            speeds: model.mobility.speeds_mps.clone(),
+            feasible: model.mobility.feasible.clone(),
+            dt: model.mobility.dt_s,
+            cs: model.mobility.cs,
+            obs: model.obs.clone(),
+            thresholds_db: sc.lora.snr_threshold_db.clone(),
+            tp_dbm: sc.lora.tp_dbm.clone(),
+            noise_dbm: sc.channel.noise_dbm,
+        }
+    }
+
+    /// Direction and speed indices that take `pos` closest to `target` this step.
+    fn steer(&self, pos: &Vector2<f64>, target: &Vector2<f64>) -> (usize, usize) {
+        let mid = self.directions.len() / 2;
+        let to = target - pos;
+        let dist = to.norm();
+        if dist < 0.5 * self.speeds.get(1).copied().unwrap_or(0.0) * self.dt {
+            return (mid, 0);
+        }
+        // theta = bearing to the CS - desired heading (eq. 1 solved for theta).
+        let to_cs = self.cs - pos;
+        let theta = (to_cs.y.atan2(to_cs.x) - to.y.atan2(to.x) + PI).rem_euclid(2.0 * PI) - PI;
+        let dir = (0..self.directions.len())
+            .min_by(|&a, &b| {
+                (self.directions[a] - theta)
+                    .abs()
+                    .total_cmp(&(self.directions[b] - theta).abs())
+            })
+            .unwrap_or(mid);
+        let speed = (0..self.speeds.len())
+            .filter(|&s| self.feasible[s])
+            .min_by(|&a, &b| {
+                (self.speeds[a] * self.dt - dist)
+                    .abs()
+                    .total_cmp(&(self.speeds[b] * self.dt - dist).abs())
+            })
+            .unwrap_or(0);
+        (dir, speed)
+    }
+
+    /// SF and TP indices: SF tried from the UAV's own offset upwards, the first at which every
+    /// observed ED decodes at some TP, with the lowest such TP.
+    fn lora(&self, obs: &[f32]) -> (usize, usize) {
+        let gains: Vec<f64> = self.obs.observed_eds(obs).map(|(_, g)| g).collect();
+        let n_sf = self.thresholds_db.len();
+        let worst = gains.iter().copied().fold(f64::INFINITY, f64::min);
+        let start = self.uav % n_sf;
+        let order = (start..n_sf).chain(0..start);
+        for sf in order {
+            for (tp, &p) in self.tp_dbm.iter().enumerate() {
+                if gains.is_empty() || p + worst - self.noise_dbm >= self.thresholds_db[sf] {
+                    return (sf, tp);
+                }
+            }
+        }
+        // Nothing decodes every ED: the most robust setting.
+        let most_robust_sf = (0..n_sf)
+            .min_by(|&a, &b| self.thresholds_db[a].total_cmp(&self.thresholds_db[b]))
+            .unwrap_or(0);
+        let loudest = (0..self.tp_dbm.len())
+            .max_by(|&a, &b| self.tp_dbm[a].total_cmp(&self.tp_dbm[b]))
+            .unwrap_or(0);
+        (most_robust_sf, loudest)
+    }
+}
+
+impl AgentPolicy for HeuristicAgent {
+    fn name(&self) -> &'static str {
+        "heuristic"
+    }
+    fn reset(&mut self, _episode: u64) {
+        self.t = 0;
+    }
+    fn act(&mut self, obs: &[f32]) -> Action {
+        let pos = self.obs.own_position(obs);
+        let target = if self.t >= self.leave_at {
+            self.home
+        } else {
+            self.hover
+        };
+        let (direction, speed) = self.steer(&pos, &target);
+        let (sf, tp) = self.lora(obs);
+        self.t += 1;
+        Action {
+            direction,
+            speed,
+            sf,
+            tp,
+        }
+    }
+}
