@@ -24,6 +24,8 @@ pub mod propulsion;
 pub mod reward;
 pub mod rng;
 
+pub use nalgebra;
+
 pub use action::{Action, ActionSpace};
 pub use batch::BatchEnv;
 pub use config::Scenario;

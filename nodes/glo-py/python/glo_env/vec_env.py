@@ -1,0 +1,80 @@
+"""The batched environment: many episodes of one scenario stepped together."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from .scenario import make_scenario
+
+
+def as_actions(actions: Any, shapes: dict[tuple[int, ...], str], name: str = "actions") -> tuple[np.ndarray, str]:
+    """Checks an action array's dtype and shape; returns it as contiguous int64 and its kind."""
+    a = np.asarray(actions)
+    if a.dtype.kind not in "iu":
+        raise ValueError(f"{name}: expected an integer array, got dtype {a.dtype}")
+    kind = shapes.get(tuple(a.shape))
+    if kind is None:
+        want = " or ".join(str(s) for s in shapes)
+        raise ValueError(f"{name}: expected shape {want}, got {tuple(a.shape)}")
+    return np.ascontiguousarray(a, dtype=np.int64).reshape(-1), kind
+
+
+class VecEnv:
+    """``num_envs`` environments of one scenario (glo-model's BatchEnv).
+
+    ``reset() -> (obs[n, U, obs_dim], state[n, state_dim])``;
+    ``step(actions) -> (obs, state, reward[n, U], done[n], info)`` with MultiDiscrete actions
+    ``[n, U, 4]`` (direction, speed, SF, TP indices) or flat Discrete ``[n, U]``.
+    An environment whose episode ends is reset at once: its row of ``obs`` and ``state`` is
+    then the first observation of its next episode, and ``info["final_*"][i]`` hold the ended
+    episode's figures. ``info`` carries the step's figures as arrays: ``ee_sys``, ``ee_global``,
+    ``team_reward`` [n]; ``rate_bps``, ``ed_power_w``, ``ed_tx_power_w``, ``associated``,
+    ``decoded``, ``p_prop_w``, ``collision``, ``d_cs_m`` [n, U].
+
+    Environment i follows the random streams of environment index i, so ``VecEnv`` env 0 and a
+    ``ParallelEnv`` with the same scenario give the same episodes for the same actions.
+    """
+
+    def __init__(self, num_envs: int, scenario=None, seed: int | None = None, **overrides: Any):
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs: must be at least 1, got {num_envs}")
+        self.scenario = make_scenario(scenario, seed=seed, **overrides)
+        self._core = _core.BatchEnv(self.scenario, int(num_envs))
+        self.num_envs = int(num_envs)
+        self.n_agents = self.scenario.n_agents
+        self.obs_dim = self.scenario.obs_dim
+        self.state_dim = self.scenario.state_dim
+        self.action_nvec = np.asarray(self.scenario.action_nvec, dtype=np.int64)
+        self.flat_action_len = self.scenario.flat_action_len
+        self.episode_length = self.scenario.steps
+        self._shapes = {
+            (self.num_envs, self.n_agents, 4): "multi",
+            (self.num_envs, self.n_agents): "flat",
+        }
+
+    def reset(self) -> tuple[np.ndarray, np.ndarray]:
+        """Restarts every environment at its first episode."""
+        return self._core.reset()
+
+    def step(self, actions: Any):
+        a, kind = as_actions(actions, self._shapes)
+        if kind == "multi":
+            return self._core.step_multi(a)
+        return self._core.step_flat(a)
+
+    def sample_actions(self, rng: np.random.Generator, flat: bool = False) -> np.ndarray:
+        """Uniformly random actions of the right shape."""
+        if flat:
+            return rng.integers(0, self.flat_action_len, size=(self.num_envs, self.n_agents))
+        return rng.integers(0, self.action_nvec, size=(self.num_envs, self.n_agents, 4))
+
+    @property
+    def positions(self) -> np.ndarray:
+        return np.asarray(self._core.positions)
+
+    @property
+    def association(self) -> np.ndarray:
+        return np.asarray(self._core.association)

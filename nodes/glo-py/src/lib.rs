@@ -1,0 +1,686 @@
+//! PyO3 bindings of the GLo system model: `glo_env._core`.
+//!
+//! Nothing here computes an equation: every number comes from `glo-model`. Errors of the model
+//! (bad config keys, wrong shapes, out-of-range actions) become `ValueError` with the model's
+//! message.
+
+use std::sync::Arc;
+
+use glo_model::association;
+use glo_model::channel::{self, GainMatrix};
+use glo_model::lora::LinkMetrics;
+use glo_model::nalgebra::Vector2;
+use glo_model::{energy, propulsion, Action, BatchEnv, Env, Model};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+fn value_error(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// A validated scenario (defaults, an optional TOML file or text, then `key=value` overrides).
+#[pyclass(name = "Scenario", module = "glo_env._core", frozen)]
+#[derive(Clone)]
+struct PyScenario {
+    model: Arc<Model>,
+}
+
+#[pymethods]
+impl PyScenario {
+    #[new]
+    #[pyo3(signature = (path=None, toml=None, sets=Vec::new()))]
+    fn new(path: Option<String>, toml: Option<String>, sets: Vec<String>) -> PyResult<Self> {
+        let sc = match (path, toml) {
+            (Some(_), Some(_)) => {
+                return Err(value_error("scenario: give a path or TOML text, not both"))
+            }
+            (Some(p), None) => {
+                let text = std::fs::read_to_string(&p)
+                    .map_err(|e| value_error(format!("scenario file {p}: {e}")))?;
+                glo_model::Scenario::from_toml_str(&text, &p).map_err(value_error)?
+            }
+            (None, Some(t)) => {
+                glo_model::Scenario::from_toml_str(&t, "scenario TOML text").map_err(value_error)?
+            }
+            (None, None) => glo_model::Scenario::default(),
+        };
+        let sc = if sets.is_empty() {
+            sc
+        } else {
+            sc.with_overrides(&sets).map_err(value_error)?
+        };
+        Ok(PyScenario {
+            model: Arc::new(Model::new(sc).map_err(value_error)?),
+        })
+    }
+
+    /// The full scenario as TOML text.
+    #[getter]
+    fn toml(&self) -> String {
+        self.model.scenario.to_toml_string()
+    }
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.model.scenario.seed
+    }
+    #[getter]
+    fn n_agents(&self) -> usize {
+        self.model.n_uavs()
+    }
+    #[getter]
+    fn n_eds(&self) -> usize {
+        self.model.n_eds()
+    }
+    #[getter]
+    fn steps(&self) -> usize {
+        self.model.steps()
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.model.scenario.dt()
+    }
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.model.obs.dim()
+    }
+    #[getter]
+    fn state_dim(&self) -> usize {
+        self.model.state.dim()
+    }
+    #[getter]
+    fn action_nvec(&self) -> Vec<usize> {
+        self.model.actions.nvec.to_vec()
+    }
+    #[getter]
+    fn flat_action_len(&self) -> usize {
+        self.model.actions.flat_len()
+    }
+    /// ED positions [V, 2].
+    #[getter]
+    fn ed_positions(&self) -> Vec<[f64; 2]> {
+        self.model.eds.iter().map(|g| [g.x, g.y]).collect()
+    }
+    /// UAV start positions [U, 2].
+    #[getter]
+    fn start_positions(&self) -> Vec<[f64; 2]> {
+        self.model.starts.iter().map(|g| [g.x, g.y]).collect()
+    }
+    /// The observation layout: list of (name, offset, length, normalisation).
+    #[getter]
+    fn obs_fields(&self) -> Vec<(String, usize, usize, String)> {
+        self.model
+            .obs
+            .fields()
+            .into_iter()
+            .map(|f| (f.name, f.offset, f.len, f.normalisation))
+            .collect()
+    }
+    /// Action tables: direction angles (deg), speeds (m/s), SFs, TPs (dBm).
+    #[getter]
+    fn action_tables<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let m = &self.model;
+        let d = PyDict::new(py);
+        d.set_item(
+            "direction_deg",
+            m.mobility
+                .directions_rad
+                .iter()
+                .map(|r| r.to_degrees())
+                .collect::<Vec<_>>(),
+        )?;
+        d.set_item("speed_mps", m.mobility.speeds_mps.clone())?;
+        d.set_item("sf", m.link.spreading_factors.clone())?;
+        d.set_item("tp_dbm", m.link.tp_dbm.clone())?;
+        Ok(d)
+    }
+}
+
+/// `n` environments of one scenario stepped together (glo-model's `BatchEnv`).
+#[pyclass(name = "BatchEnv", module = "glo_env._core")]
+struct PyBatchEnv {
+    inner: BatchEnv,
+}
+
+fn array<'py, T: numpy::Element + Copy>(
+    py: Python<'py>,
+    data: &[T],
+    shape: &[usize],
+) -> PyResult<Bound<'py, PyAny>> {
+    Ok(PyArray1::from_slice(py, data).reshape(shape)?.into_any())
+}
+
+impl PyBatchEnv {
+    fn obs_state<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let b = &self.inner;
+        let m = b.model();
+        let n = b.len();
+        Ok((
+            array(py, &b.obs, &[n, m.n_uavs(), m.obs.dim()])?,
+            array(py, &b.state, &[n, m.state.dim()])?,
+        ))
+    }
+
+    fn step_result<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let b = &self.inner;
+        let n = b.len();
+        let u = b.model().n_uavs();
+        let (obs, state) = self.obs_state(py)?;
+        let nu = [n, u];
+        let info = PyDict::new(py);
+        info.set_item("ee_sys", array(py, &b.ee_sys, &[n])?)?;
+        info.set_item("ee_global", array(py, &b.ee_global, &[n])?)?;
+        info.set_item("team_reward", array(py, &b.team_reward, &[n])?)?;
+        info.set_item("rate_bps", array(py, &b.rate_bps, &nu)?)?;
+        info.set_item("ed_power_w", array(py, &b.ed_power_w, &nu)?)?;
+        info.set_item("ed_tx_power_w", array(py, &b.ed_tx_power_w, &nu)?)?;
+        info.set_item("associated", array(py, &b.associated, &nu)?)?;
+        info.set_item("decoded", array(py, &b.decoded, &nu)?)?;
+        info.set_item("p_prop_w", array(py, &b.p_prop_w, &nu)?)?;
+        info.set_item("collision", array(py, &b.collision, &nu)?)?;
+        info.set_item("d_cs_m", array(py, &b.d_cs_m, &nu)?)?;
+        info.set_item(
+            "final_ee_mbit_per_j",
+            array(py, &b.final_ee_mbit_per_j, &[n])?,
+        )?;
+        info.set_item(
+            "final_ee_global_mbit_per_j",
+            array(py, &b.final_ee_global_mbit_per_j, &[n])?,
+        )?;
+        info.set_item("final_reward_sum", array(py, &b.final_reward_sum, &[n])?)?;
+        info.set_item(
+            "final_associated_mean",
+            array(py, &b.final_associated_mean, &[n])?,
+        )?;
+        info.set_item(
+            "final_ed_tx_power_w",
+            array(py, &b.final_ed_tx_power_w, &[n])?,
+        )?;
+        info.set_item("final_collisions", array(py, &b.final_collisions, &[n])?)?;
+        info.set_item("final_arrived", array(py, &b.final_arrived, &[n])?)?;
+        info.set_item("episodes_done", array(py, &b.episodes_done, &[n])?)?;
+        let out = (
+            obs,
+            state,
+            array(py, &b.reward, &nu)?,
+            array(py, &b.done, &[n])?,
+            info,
+        );
+        Ok(out.into_pyobject(py)?.into_any())
+    }
+}
+
+#[pymethods]
+impl PyBatchEnv {
+    #[new]
+    fn new(scenario: &PyScenario, num_envs: usize) -> PyResult<Self> {
+        if num_envs == 0 {
+            return Err(value_error("num_envs must be at least 1"));
+        }
+        Ok(PyBatchEnv {
+            inner: BatchEnv::new(Arc::clone(&scenario.model), num_envs),
+        })
+    }
+
+    /// Restarts every environment at episode 0; returns (obs [n, U, obs_dim], state [n, state_dim]).
+    fn reset<'py>(&mut self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        self.inner.reset();
+        self.obs_state(py)
+    }
+
+    /// Steps with MultiDiscrete actions given flat as n * U * 4 int64 indices.
+    fn step_multi<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray1<'py, i64>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let a = actions.as_slice().map_err(value_error)?;
+        py.detach(|| self.inner.step_multi(a))
+            .map_err(value_error)?;
+        self.step_result(py)
+    }
+
+    /// Steps with flat Discrete actions, n * U int64 indices.
+    fn step_flat<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray1<'py, i64>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let a = actions.as_slice().map_err(value_error)?;
+        py.detach(|| self.inner.step_flat(a)).map_err(value_error)?;
+        self.step_result(py)
+    }
+
+    /// Current observations and states without stepping.
+    fn observe<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        self.obs_state(py)
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.inner.len()
+    }
+    /// The current step t of each environment.
+    #[getter]
+    fn t(&self) -> Vec<usize> {
+        self.inner.envs().iter().map(|e| e.t()).collect()
+    }
+    /// UAV positions [n, U, 2].
+    #[getter]
+    fn positions(&self) -> Vec<Vec<[f64; 2]>> {
+        self.inner
+            .envs()
+            .iter()
+            .map(|e| e.positions().iter().map(|q| [q.x, q.y]).collect())
+            .collect()
+    }
+    /// Current association of each environment [n, V] (-1: none).
+    #[getter]
+    fn association(&self) -> Vec<Vec<i32>> {
+        self.inner
+            .envs()
+            .iter()
+            .map(|e| e.association().to_vec())
+            .collect()
+    }
+}
+
+/// One environment without auto-reset (glo-model's `Env`), for PettingZoo and Gymnasium.
+#[pyclass(name = "Env", module = "glo_env._core")]
+struct PyEnv {
+    inner: Env,
+    started: bool,
+    actions: Vec<Action>,
+}
+
+impl PyEnv {
+    fn obs_state<'py>(
+        &mut self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let m = Arc::clone(self.inner.model());
+        let obs = self.inner.observations();
+        Ok((
+            array(py, &obs, &[m.n_uavs(), m.obs.dim()])?,
+            array(py, &self.inner.state(), &[m.state.dim()])?,
+        ))
+    }
+}
+
+#[pymethods]
+impl PyEnv {
+    #[new]
+    #[pyo3(signature = (scenario, env_index=0))]
+    fn new(scenario: &PyScenario, env_index: u64) -> Self {
+        let m = Arc::clone(&scenario.model);
+        let n = m.n_uavs();
+        PyEnv {
+            inner: Env::new(m, env_index),
+            started: false,
+            actions: vec![Action::default(); n],
+        }
+    }
+
+    /// Starts episode `episode`, or the next one (episode 0 on the first call);
+    /// returns (obs [U, obs_dim], state [state_dim]).
+    #[pyo3(signature = (episode=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        episode: Option<u64>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        match (episode, self.started) {
+            (Some(e), _) => self.inner.reset_to(e),
+            (None, false) => self.inner.reset_to(0),
+            (None, true) => self.inner.reset(),
+        }
+        self.started = true;
+        self.obs_state(py)
+    }
+
+    /// Steps with U * 4 MultiDiscrete indices (`flat=False`) or U flat indices (`flat=True`);
+    /// returns (obs, state, reward [U], done, info).
+    #[pyo3(signature = (actions, flat=false))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray1<'py, i64>,
+        flat: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let a = actions.as_slice().map_err(value_error)?;
+        let m = Arc::clone(self.inner.model());
+        let n = m.n_uavs();
+        let per = if flat { 1 } else { 4 };
+        if a.len() != n * per {
+            return Err(value_error(format!(
+                "actions: expected {} values ({n} UAVs x {per}), got {}",
+                n * per,
+                a.len()
+            )));
+        }
+        for u in 0..n {
+            let idx = |j: usize| -> PyResult<usize> {
+                usize::try_from(a[u * per + j]).map_err(|_| {
+                    value_error(format!(
+                        "actions of UAV {u}: index {} is negative",
+                        a[u * per + j]
+                    ))
+                })
+            };
+            self.actions[u] = if flat {
+                m.actions.unflatten(u, idx(0)?).map_err(value_error)?
+            } else {
+                Action {
+                    direction: idx(0)?,
+                    speed: idx(1)?,
+                    sf: idx(2)?,
+                    tp: idx(3)?,
+                }
+            };
+        }
+        let s = self.inner.step(&self.actions).map_err(value_error)?.clone();
+        let info = PyDict::new(py);
+        info.set_item("t", s.t)?;
+        info.set_item("ee_sys", s.ee_sys)?;
+        info.set_item("ee_global", s.ee_global)?;
+        info.set_item("team_reward", s.team_reward)?;
+        info.set_item("rate_bps", PyArray1::from_slice(py, &s.links.rate_bps))?;
+        info.set_item("ed_power_w", PyArray1::from_slice(py, &s.links.ed_power_w))?;
+        info.set_item(
+            "ed_tx_power_w",
+            PyArray1::from_slice(py, &s.links.ed_tx_power_w),
+        )?;
+        info.set_item("associated", PyArray1::from_slice(py, &s.links.associated))?;
+        info.set_item("decoded", PyArray1::from_slice(py, &s.links.decoded))?;
+        info.set_item("p_prop_w", PyArray1::from_slice(py, &s.p_prop_w))?;
+        info.set_item("collision", PyArray1::from_slice(py, &s.collision))?;
+        info.set_item("d_cs_m", PyArray1::from_slice(py, &s.d_cs_m))?;
+        if s.done {
+            let sum = self.inner.summary();
+            info.set_item("final_ee_mbit_per_j", sum.ee_mbit_per_j)?;
+            info.set_item("final_ee_global_mbit_per_j", sum.ee_global_mbit_per_j)?;
+            info.set_item("final_reward_sum", sum.reward_sum)?;
+            info.set_item("final_associated_mean", sum.associated_mean)?;
+            info.set_item("final_collisions", sum.collisions)?;
+            info.set_item("final_arrived", sum.arrived)?;
+        }
+        let (obs, state) = self.obs_state(py)?;
+        let out = (
+            obs,
+            state,
+            PyArray1::from_slice(py, &s.reward),
+            s.done,
+            info,
+        );
+        Ok(out.into_pyobject(py)?.into_any())
+    }
+
+    /// The global state s[t].
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        array(py, &self.inner.state(), &[self.inner.model().state.dim()])
+    }
+    /// The current step t.
+    #[getter]
+    fn t(&self) -> usize {
+        self.inner.t()
+    }
+    #[getter]
+    fn episode(&self) -> u64 {
+        self.inner.episode()
+    }
+    #[getter]
+    fn done(&self) -> bool {
+        self.inner.done()
+    }
+    /// UAV positions [U, 2].
+    #[getter]
+    fn positions(&self) -> Vec<[f64; 2]> {
+        self.inner.positions().iter().map(|q| [q.x, q.y]).collect()
+    }
+    /// Current association [V] (-1: none).
+    #[getter]
+    fn association(&self) -> Vec<i32> {
+        self.inner.association().to_vec()
+    }
+}
+
+fn xy_rows(what: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<Vector2<f64>>> {
+    let shape = a.shape();
+    if shape[1] != 2 {
+        return Err(value_error(format!(
+            "{what}: expected shape [N, 2], got {shape:?}"
+        )));
+    }
+    let view = a.as_array();
+    let mut out = Vec::with_capacity(shape[0]);
+    for (i, r) in view.rows().into_iter().enumerate() {
+        if !(r[0].is_finite() && r[1].is_finite()) {
+            return Err(value_error(format!(
+                "{what}[{i}] is not finite ({}, {})",
+                r[0], r[1]
+            )));
+        }
+        out.push(Vector2::new(r[0], r[1]));
+    }
+    Ok(out)
+}
+
+/// P^LoS for each elevation angle in degrees (eq. 8).
+#[pyfunction]
+fn los_probability<'py>(
+    py: Python<'py>,
+    scenario: &PyScenario,
+    elevation_deg: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let cfg = &scenario.model.scenario.channel;
+    let v: Vec<f64> = elevation_deg
+        .as_array()
+        .iter()
+        .map(|&e| channel::los_probability(cfg, e))
+        .collect();
+    Ok(PyArray1::from_vec(py, v))
+}
+
+/// L^G2A in dB between every UAV and every ED (eq. 10), [U, V].
+#[pyfunction]
+fn path_loss_db<'py>(
+    py: Python<'py>,
+    scenario: &PyScenario,
+    uav_xy: PyReadonlyArray2<'py, f64>,
+    ed_xy: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let g = gains(scenario, &uav_xy, &ed_xy)?;
+    let loss: Vec<f64> = g.db.iter().map(|d| -d).collect();
+    array(py, &loss, &[g.n_uavs, g.n_eds])
+}
+
+fn gains(
+    scenario: &PyScenario,
+    uav_xy: &PyReadonlyArray2<'_, f64>,
+    ed_xy: &PyReadonlyArray2<'_, f64>,
+) -> PyResult<GainMatrix> {
+    let uavs = xy_rows("uav_xy", uav_xy)?;
+    let eds = xy_rows("ed_xy", ed_xy)?;
+    let sc = &scenario.model.scenario;
+    let mut g = GainMatrix::new(uavs.len(), eds.len());
+    g.fill(&sc.channel, sc.uav.altitude_m, &uavs, &eds);
+    Ok(g)
+}
+
+/// The gain matrix G (linear), [U, V] (eqs. 8-10, 27).
+#[pyfunction]
+fn gain_matrix<'py>(
+    py: Python<'py>,
+    scenario: &PyScenario,
+    uav_xy: PyReadonlyArray2<'py, f64>,
+    ed_xy: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let g = gains(scenario, &uav_xy, &ed_xy)?;
+    array(py, &g.linear, &[g.n_uavs, g.n_eds])
+}
+
+fn gain_input(gains: &PyReadonlyArray2<'_, f64>) -> PyResult<GainMatrix> {
+    let shape = gains.shape();
+    let data: Vec<f64> = gains.as_array().iter().copied().collect();
+    GainMatrix::from_linear(shape[0], shape[1], data).map_err(value_error)
+}
+
+/// Gain-based association (Algorithm 1): the UAV of each ED, -1 where none, [V].
+#[pyfunction]
+fn associate<'py>(
+    py: Python<'py>,
+    scenario: &PyScenario,
+    gains: PyReadonlyArray2<'py, f64>,
+    uav_xy: PyReadonlyArray2<'py, f64>,
+    ed_xy: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<i32>>> {
+    let g = gain_input(&gains)?;
+    let uavs = xy_rows("uav_xy", &uav_xy)?;
+    let eds = xy_rows("ed_xy", &ed_xy)?;
+    if uavs.len() != g.n_uavs || eds.len() != g.n_eds {
+        return Err(value_error(format!(
+            "gains has shape [{}, {}] but uav_xy has {} rows and ed_xy {}",
+            g.n_uavs,
+            g.n_eds,
+            uavs.len(),
+            eds.len()
+        )));
+    }
+    let sc = &scenario.model.scenario;
+    let mut load = vec![0; uavs.len()];
+    let mut out = vec![association::UNASSOCIATED; eds.len()];
+    association::gain_based(
+        &sc.association,
+        sc.uav.altitude_m,
+        &g,
+        &uavs,
+        &eds,
+        &mut load,
+        &mut out,
+    )
+    .map_err(value_error)?;
+    Ok(PyArray1::from_vec(py, out))
+}
+
+/// Per-UAV links of one step (eqs. 18-22): dict(rate_bps, ed_power_w, ed_tx_power_w, zeta,
+/// associated, decoded, ee_sys, ee_global). `sf` are SF values (e.g. 7..12) and `tp_dbm`
+/// powers in dBm, one per UAV, from the scenario's tables.
+#[pyfunction]
+fn link_metrics<'py>(
+    py: Python<'py>,
+    scenario: &PyScenario,
+    gains: PyReadonlyArray2<'py, f64>,
+    assoc: PyReadonlyArray1<'py, i64>,
+    sf: PyReadonlyArray1<'py, i64>,
+    tp_dbm: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let m = &scenario.model;
+    let g = gain_input(&gains)?;
+    let (n_u, n_v) = (g.n_uavs, g.n_eds);
+    let assoc = assoc.as_array();
+    if assoc.len() != n_v {
+        return Err(value_error(format!(
+            "assoc: expected {n_v} entries (one per ED), got {}",
+            assoc.len()
+        )));
+    }
+    let mut a = Vec::with_capacity(n_v);
+    for (v, &x) in assoc.iter().enumerate() {
+        if x < -1 || x >= n_u as i64 {
+            return Err(value_error(format!(
+                "assoc[{v}] = {x}: must be -1 or a UAV index in 0..{n_u}"
+            )));
+        }
+        a.push(x as i32);
+    }
+    let sf = sf.as_array();
+    let tp = tp_dbm.as_array();
+    if sf.len() != n_u || tp.len() != n_u {
+        return Err(value_error(format!(
+            "sf and tp_dbm: expected {n_u} entries (one per UAV), got {} and {}",
+            sf.len(),
+            tp.len()
+        )));
+    }
+    let mut sf_idx = Vec::with_capacity(n_u);
+    let mut tp_idx = Vec::with_capacity(n_u);
+    for u in 0..n_u {
+        sf_idx.push(
+            m.link
+                .spreading_factors
+                .iter()
+                .position(|&s| i64::from(s) == sf[u])
+                .ok_or_else(|| {
+                    value_error(format!(
+                        "sf[{u}] = {} is not one of {:?}",
+                        sf[u], m.link.spreading_factors
+                    ))
+                })?,
+        );
+        tp_idx.push(
+            m.link
+                .tp_dbm
+                .iter()
+                .position(|&p| p == tp[u])
+                .ok_or_else(|| {
+                    value_error(format!(
+                        "tp_dbm[{u}] = {} is not one of {:?}",
+                        tp[u], m.link.tp_dbm
+                    ))
+                })?,
+        );
+    }
+    let mut links = LinkMetrics::new(n_u, n_v);
+    links.compute(&m.link, &g, &a, &sf_idx, &tp_idx);
+    let d = PyDict::new(py);
+    d.set_item("rate_bps", PyArray1::from_slice(py, &links.rate_bps))?;
+    d.set_item("ed_power_w", PyArray1::from_slice(py, &links.ed_power_w))?;
+    d.set_item(
+        "ed_tx_power_w",
+        PyArray1::from_slice(py, &links.ed_tx_power_w),
+    )?;
+    d.set_item("zeta", PyArray1::from_slice(py, &links.zeta))?;
+    d.set_item("associated", PyArray1::from_slice(py, &links.associated))?;
+    d.set_item("decoded", PyArray1::from_slice(py, &links.decoded))?;
+    d.set_item("ee_sys", energy::system_energy_efficiency(&links.zeta))?;
+    d.set_item(
+        "ee_global",
+        energy::global_energy_efficiency(&links.rate_bps, &links.ed_power_w),
+    )?;
+    Ok(d)
+}
+
+/// Propulsion power in W at each speed in m/s (eq. 24, note 7).
+#[pyfunction]
+fn propulsion_power<'py>(
+    py: Python<'py>,
+    scenario: &PyScenario,
+    speed_mps: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let cfg = &scenario.model.scenario.propulsion;
+    let v: Vec<f64> = speed_mps
+        .as_array()
+        .iter()
+        .map(|&s| propulsion::power(cfg, s))
+        .collect();
+    Ok(PyArray1::from_vec(py, v))
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyScenario>()?;
+    m.add_class::<PyBatchEnv>()?;
+    m.add_class::<PyEnv>()?;
+    m.add_function(wrap_pyfunction!(los_probability, m)?)?;
+    m.add_function(wrap_pyfunction!(path_loss_db, m)?)?;
+    m.add_function(wrap_pyfunction!(gain_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(associate, m)?)?;
+    m.add_function(wrap_pyfunction!(link_metrics, m)?)?;
+    m.add_function(wrap_pyfunction!(propulsion_power, m)?)?;
+    m.add(
+        "OBSERVATION_VERSION",
+        glo_model::observation::OBSERVATION_VERSION,
+    )?;
+    Ok(())
+}
