@@ -48,7 +48,10 @@ fn heuristic_and_random_run_the_paper_scenario() {
         let mean = v["ee_mbit_per_j"].as_f64().unwrap();
         let sum = v["ee_sys_sum_bit_per_j"].as_f64().unwrap();
         assert!((sum / 400.0 / 1e6 - mean).abs() <= 1e-9 * mean.abs().max(1.0));
-        assert!(v["associated_mean"].as_f64().unwrap() <= 2.0 * 16.0, "quota 16 per UAV");
+        assert!(
+            v["associated_mean"].as_f64().unwrap() <= 2.0 * 16.0,
+            "quota 16 per UAV"
+        );
     }
 }
 
@@ -63,13 +66,18 @@ fn the_heuristic_serves_eds_and_comes_home() {
 }
 
 /// An independent evaluation of eqs. 8-21 for one gateway, from what the trace records.
-fn zeta_from_trace(header: &serde_json::Value, uavs: &[serde_json::Value], u: usize) -> (f64, f64, f64) {
+fn zeta_from_trace(
+    header: &serde_json::Value,
+    uavs: &[serde_json::Value],
+    u: usize,
+) -> (f64, f64, f64) {
     let eds = header["eds"].as_array().unwrap();
     let h = 150.0f64;
     let snr = |w: &serde_json::Value, v: usize| -> f64 {
         let (x, y) = (w["x"].as_f64().unwrap(), w["y"].as_f64().unwrap());
         let e = eds[v].as_array().unwrap();
-        let dh = ((x - e[0].as_f64().unwrap()).powi(2) + (y - e[1].as_f64().unwrap()).powi(2)).sqrt();
+        let dh =
+            ((x - e[0].as_f64().unwrap()).powi(2) + (y - e[1].as_f64().unwrap()).powi(2)).sqrt();
         let phi = (h / dh).atan().to_degrees();
         let p_los = 1.0 / (1.0 + 4.88 * (-0.43 * (phi - 4.88)).exp());
         let d = (dh * dh + h * h).sqrt();
@@ -101,7 +109,8 @@ fn zeta_from_trace(header: &serde_json::Value, uavs: &[serde_json::Value], u: us
             rate += 125e3 * (1.0 + rho / (pool - rho + 1.0)).log2();
         }
     }
-    let power = mine.len() as f64 * (10f64.powf((me["tp_dbm"].as_f64().unwrap() - 30.0) / 10.0) + 1e-4);
+    let power =
+        mine.len() as f64 * (10f64.powf((me["tp_dbm"].as_f64().unwrap() - 30.0) / 10.0) + 1e-4);
     let zeta = if power > 0.0 { rate / power } else { 0.0 };
     (rate, power, zeta)
 }
@@ -109,7 +118,14 @@ fn zeta_from_trace(header: &serde_json::Value, uavs: &[serde_json::Value], u: us
 #[test]
 fn the_trace_lets_anyone_recompute_each_steps_energy_efficiency() {
     let path = tmp("trace.jsonl");
-    let v = run_json(&["episode", "--policy", "random", "--json", "--trace", path.to_str().unwrap()]);
+    let v = run_json(&[
+        "episode",
+        "--policy",
+        "random",
+        "--json",
+        "--trace",
+        path.to_str().unwrap(),
+    ]);
     let text = std::fs::read_to_string(&path).unwrap();
     let mut lines = text.lines();
     let header: serde_json::Value = serde_json::from_str(lines.next().unwrap()).unwrap();
@@ -127,13 +143,22 @@ fn the_trace_lets_anyone_recompute_each_steps_energy_efficiency() {
             let (rate, power, zeta) = zeta_from_trace(&header, uavs, u);
             let w = &uavs[u];
             let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1e-12);
-            assert!(close(rate, w["rate_bps"].as_f64().unwrap()), "t={t} u={u} rate {rate} vs {w}");
-            assert!(close(power, w["ed_power_w"].as_f64().unwrap()), "t={t} u={u} power");
+            assert!(
+                close(rate, w["rate_bps"].as_f64().unwrap()),
+                "t={t} u={u} rate {rate} vs {w}"
+            );
+            assert!(
+                close(power, w["ed_power_w"].as_f64().unwrap()),
+                "t={t} u={u} power"
+            );
             assert!(close(zeta, w["zeta"].as_f64().unwrap()), "t={t} u={u} zeta");
             zsum += zeta;
         }
         let ee = zsum / uavs.len() as f64;
-        assert!((ee - s["ee_sys"].as_f64().unwrap()).abs() <= 1e-9 * ee.max(1.0), "t={t}");
+        assert!(
+            (ee - s["ee_sys"].as_f64().unwrap()).abs() <= 1e-9 * ee.max(1.0),
+            "t={t}"
+        );
         ee_sum += ee;
     }
     let mean = v["ee_mbit_per_j"].as_f64().unwrap();
@@ -142,10 +167,25 @@ fn the_trace_lets_anyone_recompute_each_steps_energy_efficiency() {
 
 #[test]
 fn several_episodes_give_their_mean_and_each_one() {
-    let v = run_json(&["episode", "--policy", "random", "--episodes", "3", "--json", "--set", "time.steps=50"]);
-    let per = v["per_episode"].as_array().expect("per_episode with --episodes 3");
+    let v = run_json(&[
+        "episode",
+        "--policy",
+        "random",
+        "--episodes",
+        "3",
+        "--json",
+        "--set",
+        "time.steps=50",
+    ]);
+    let per = v["per_episode"]
+        .as_array()
+        .expect("per_episode with --episodes 3");
     assert_eq!(per.len(), 3);
-    let mean: f64 = per.iter().map(|e| e["ee_mbit_per_j"].as_f64().unwrap()).sum::<f64>() / 3.0;
+    let mean: f64 = per
+        .iter()
+        .map(|e| e["ee_mbit_per_j"].as_f64().unwrap())
+        .sum::<f64>()
+        / 3.0;
     assert!((mean - v["ee_mbit_per_j"].as_f64().unwrap()).abs() < 1e-12 * mean.max(1.0));
     // Episodes draw from their own streams: the random policy does not repeat itself.
     assert_ne!(per[0]["reward_sum"], per[1]["reward_sum"]);
@@ -155,7 +195,14 @@ fn several_episodes_give_their_mean_and_each_one() {
 fn same_seed_same_output_other_seed_other_layout() {
     let a = run_json(&["episode", "--policy", "heuristic", "--json", "--seed", "41"]);
     let b = run_json(&["episode", "--policy", "heuristic", "--json", "--seed", "41"]);
-    let c = run_json(&["episode", "--policy", "heuristic", "--json", "--seed", "233"]);
+    let c = run_json(&[
+        "episode",
+        "--policy",
+        "heuristic",
+        "--json",
+        "--seed",
+        "233",
+    ]);
     assert_eq!(a, b);
     assert_ne!(a["ee_mbit_per_j"], c["ee_mbit_per_j"]);
 }
@@ -165,7 +212,10 @@ fn fails_with(args: &[&str], needles: &[&str]) {
     assert!(!out.status.success(), "glo {args:?} should fail");
     let err = String::from_utf8_lossy(&out.stderr);
     for n in needles {
-        assert!(err.contains(n), "glo {args:?}: stderr does not mention `{n}`:\n{err}");
+        assert!(
+            err.contains(n),
+            "glo {args:?}: stderr does not mention `{n}`:\n{err}"
+        );
     }
 }
 
@@ -173,15 +223,31 @@ fn fails_with(args: &[&str], needles: &[&str]) {
 fn bad_input_is_refused_with_the_key_named() {
     fails_with(&["episode", "--set", "uav.fooo=1"], &["uav.fooo"]);
     fails_with(&["episode", "--set", "uav.count=0"], &["uav.count"]);
-    fails_with(&["episode", "--set", "propulsion.p_max_w=100"], &["propulsion.p_max_w", "hover"]);
+    fails_with(
+        &["episode", "--set", "propulsion.p_max_w=100"],
+        &["propulsion.p_max_w", "hover"],
+    );
     fails_with(&["episode", "--set", "uav.count=abc"], &["uav.count"]);
     fails_with(&["episode", "--ablation", "nope"], &["nope", "fixed-sf"]);
     let file = tmp("bad.toml");
-    std::fs::write(&file, "[lora]\ntp_dbm = [2.0, 5.0]\ninterference = \"sometimes\"\n").unwrap();
-    fails_with(&["episode", "--scenario", file.to_str().unwrap()], &["bad.toml", "interference"]);
+    std::fs::write(
+        &file,
+        "[lora]\ntp_dbm = [2.0, 5.0]\ninterference = \"sometimes\"\n",
+    )
+    .unwrap();
+    fails_with(
+        &["episode", "--scenario", file.to_str().unwrap()],
+        &["bad.toml", "interference"],
+    );
     std::fs::write(&file, "[uav]\nspeed = 3\n").unwrap();
-    fails_with(&["episode", "--scenario", file.to_str().unwrap()], &["uav.speed", "bad.toml"]);
-    fails_with(&["episode", "--scenario", "/nonexistent/x.toml"], &["/nonexistent/x.toml"]);
+    fails_with(
+        &["episode", "--scenario", file.to_str().unwrap()],
+        &["uav.speed", "bad.toml"],
+    );
+    fails_with(
+        &["episode", "--scenario", "/nonexistent/x.toml"],
+        &["/nonexistent/x.toml"],
+    );
 }
 
 #[test]
@@ -189,18 +255,39 @@ fn a_scenario_file_and_overrides_merge_over_the_defaults() {
     let file = tmp("good.toml");
     std::fs::write(&file, "seed = 41\n[uav]\ncount = 3\n[ed]\ncount = 20\n").unwrap();
     let out = glo()
-        .args(["scenario", "--scenario", file.to_str().unwrap(), "--set", "lora.interference=same_gateway"])
+        .args([
+            "scenario",
+            "--scenario",
+            file.to_str().unwrap(),
+            "--set",
+            "lora.interference=same_gateway",
+        ])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
     let t: toml::Table = text.parse().unwrap();
     assert_eq!(t["seed"].as_integer(), Some(41));
     assert_eq!(t["uav"]["count"].as_integer(), Some(3));
     assert_eq!(t["ed"]["count"].as_integer(), Some(20));
     assert_eq!(t["lora"]["interference"].as_str(), Some("same_gateway"));
-    assert_eq!(t["channel"]["frequency_hz"].as_float(), Some(868e6), "defaults kept");
-    let v = run_json(&["episode", "--scenario", file.to_str().unwrap(), "--json", "--ablation", "all-fixed"]);
+    assert_eq!(
+        t["channel"]["frequency_hz"].as_float(),
+        Some(868e6),
+        "defaults kept"
+    );
+    let v = run_json(&[
+        "episode",
+        "--scenario",
+        file.to_str().unwrap(),
+        "--json",
+        "--ablation",
+        "all-fixed",
+    ]);
     assert_eq!(v["uavs"], 3);
     assert_eq!(v["eds"], 20);
 }
