@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Runs every test of the project, setting up what the tests need first.
+# Runs every test of the project, setting up what the tests need first (scripts/setup.sh).
 # Usage: bash scripts/test.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,5 +10,11 @@ cargo fmt --all -- --check
 echo "== lint"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
-echo "== tests (release: the property tests run whole episodes)"
+echo "== Rust tests (release: the property tests run whole episodes)"
 cargo test --workspace --all-targets --release --locked
+
+echo "== set-up for the Python tests"
+bash scripts/setup.sh
+
+echo "== Python tests"
+.venv/bin/python -m pytest -q tests/python

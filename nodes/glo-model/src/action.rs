@@ -1,4 +1,4 @@
-//! The per-agent action a_u = {theta, s, psi, p} (eq. 34), discretised (Sec. V-C), and its
+//! The per-agent action a_u = {theta, s, psi, p} (Sec. V, action space), discretised, and its
 //! flattening into one Discrete index for value-based learners.
 
 use serde::{Deserialize, Serialize};

@@ -5,11 +5,13 @@ use nalgebra::Vector2;
 use crate::config::{AngleUnit, ChannelCfg, DistanceKind};
 
 /// Converts decibels to a linear ratio: 10^(x/10).
+#[inline]
 pub fn db_to_linear(db: f64) -> f64 {
-    10f64.powf(db / 10.0)
+    (db * (std::f64::consts::LN_10 / 10.0)).exp()
 }
 
 /// Converts a linear ratio to decibels: 10 log10(x).
+#[inline]
 pub fn linear_to_db(x: f64) -> f64 {
     10.0 * x.log10()
 }
@@ -20,12 +22,14 @@ pub fn dbm_to_watts(dbm: f64) -> f64 {
 }
 
 /// Elevation angle phi_{u,v} from UAV to ED in degrees (eq. 9): atan(H / horizontal distance).
+#[inline]
 pub fn elevation_deg(altitude_m: f64, horizontal_m: f64) -> f64 {
     altitude_m.atan2(horizontal_m).to_degrees()
 }
 
 /// LoS probability P^LoS(phi) = 1 / (1 + vartheta exp(-lambda (phi - vartheta))) (eq. 8);
 /// `elevation_deg` is converted to the configured unit first (note 1: degrees).
+#[inline]
 pub fn los_probability(cfg: &ChannelCfg, elevation_deg: f64) -> f64 {
     let phi = match cfg.elevation_unit {
         AngleUnit::Degrees => elevation_deg,
@@ -40,15 +44,48 @@ pub fn free_space_db(cfg: &ChannelCfg, distance_m: f64) -> f64 {
         .log10()
 }
 
+/// Eq. 10 for UAVs at one altitude, with the constant part of the free-space term computed once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathLoss<'a> {
+    cfg: &'a ChannelCfg,
+    altitude_m: f64,
+    /// 20 log10(4 pi f / c).
+    fspl_1m_db: f64,
+}
+
+impl<'a> PathLoss<'a> {
+    /// The path-loss model of a channel for UAVs at `altitude_m`.
+    pub fn new(cfg: &'a ChannelCfg, altitude_m: f64) -> Self {
+        PathLoss {
+            cfg,
+            altitude_m,
+            fspl_1m_db: free_space_db(cfg, 1.0),
+        }
+    }
+
+    /// L^G2A in dB (eq. 10) at squared ground distance `horizontal_sq` (m^2): free space over
+    /// the configured distance (20 log10(4 pi f d / c) = 20 log10(4 pi f / c) + 10 log10(d^2))
+    /// plus eta_LoS P^LoS + eta_NLoS (1 - P^LoS), P^LoS from eqs. 8-9.
+    #[inline]
+    pub fn db(&self, horizontal_sq: f64) -> f64 {
+        let h = self.altitude_m;
+        let d2 = match self.cfg.path_loss_distance {
+            DistanceKind::ThreeD => horizontal_sq + h * h,
+            // The far-field formula diverges at d = 0: a ground distance is floored at 1 m.
+            DistanceKind::Horizontal => horizontal_sq.max(1.0),
+        };
+        let p_los = los_probability(self.cfg, elevation_deg(h, horizontal_sq.sqrt()));
+        self.fspl_1m_db
+            + 10.0 * d2.log10()
+            + self.cfg.eta_los_db * p_los
+            + self.cfg.eta_nlos_db * (1.0 - p_los)
+    }
+}
+
 /// Mean G2A path loss L^G2A in dB (eq. 10) for a UAV at `altitude_m` and a ground distance
-/// `horizontal_m`: free space over the configured distance plus eta_LoS P^LoS + eta_NLoS P^NLoS.
+/// `horizontal_m` (see `PathLoss::db`).
 pub fn path_loss_db(cfg: &ChannelCfg, altitude_m: f64, horizontal_m: f64) -> f64 {
-    let d = match cfg.path_loss_distance {
-        DistanceKind::ThreeD => altitude_m.hypot(horizontal_m),
-        DistanceKind::Horizontal => horizontal_m,
-    };
-    let p_los = los_probability(cfg, elevation_deg(altitude_m, horizontal_m));
-    free_space_db(cfg, d) + cfg.eta_los_db * p_los + cfg.eta_nlos_db * (1.0 - p_los)
+    PathLoss::new(cfg, altitude_m).db(horizontal_m * horizontal_m)
 }
 
 /// Channel gain G_{u,v} = 10^(-L/10) (Sec. III-D, below eq. 18).
@@ -56,7 +93,7 @@ pub fn gain_from_path_loss(path_loss_db: f64) -> f64 {
     db_to_linear(-path_loss_db)
 }
 
-/// The gain matrix G[t] (eq. 27) in dB (that is, -L^G2A) and linear, row-major U x V.
+/// The gain matrix G[t] (Sec. VI-A) in dB (that is, -L^G2A) and linear, row-major U x V.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct GainMatrix {
     pub n_uavs: usize,
@@ -109,7 +146,7 @@ impl GainMatrix {
         })
     }
 
-    /// Fills the matrix for UAVs at `uavs` (altitude `altitude_m`) and EDs at `eds` (eqs. 8-10, 27).
+    /// Fills the matrix for UAVs at `uavs` (altitude `altitude_m`) and EDs at `eds` (eqs. 8-10 and the gain matrix of Sec. VI-A).
     pub fn fill(
         &mut self,
         cfg: &ChannelCfg,
@@ -119,10 +156,11 @@ impl GainMatrix {
     ) {
         debug_assert_eq!(uavs.len(), self.n_uavs);
         debug_assert_eq!(eds.len(), self.n_eds);
+        let pl = PathLoss::new(cfg, altitude_m);
         for (u, q) in uavs.iter().enumerate() {
             let row = u * self.n_eds;
             for (v, g) in eds.iter().enumerate() {
-                let l = path_loss_db(cfg, altitude_m, (q - g).norm());
+                let l = pl.db((q - g).norm_squared());
                 self.db[row + v] = -l;
                 self.linear[row + v] = gain_from_path_loss(l);
             }

@@ -187,7 +187,7 @@ pub struct PropulsionCfg {
     pub kappa: f64,
     /// Keep the square root of Zeng's induced-power term (note 7), which eq. 24 drops.
     pub induced_sqrt: bool,
-    /// P_max in W (eq. 25-constraint); a speed needing more is clamped.
+    /// P_max in W (the constraint below eq. 24); a speed needing more is clamped.
     pub p_max_w: f64,
 }
 

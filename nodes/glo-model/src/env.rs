@@ -388,7 +388,7 @@ impl Env {
         self.update_channel();
     }
 
-    /// G[t] and A[t] at the current positions (eqs. 8-10, 27, Algorithm 1 or its ablations).
+    /// G[t] and A[t] at the current positions (eqs. 8-10 and the gain matrix of Sec. VI-A, Algorithm 1 or its ablations).
     fn update_channel(&mut self) {
         let m = &*self.model;
         let h = m.scenario.uav.altitude_m;

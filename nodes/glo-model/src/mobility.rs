@@ -12,7 +12,7 @@ pub struct Mobility {
     pub directions_rad: Vec<f64>,
     /// Speeds in m/s: 0, S_max/M, ..., S_max.
     pub speeds_mps: Vec<f64>,
-    /// Whether each speed needs no more than P_max (eq. 25 constraint).
+    /// Whether each speed needs no more than P_max (the constraint below eq. 24).
     pub feasible: Vec<bool>,
     /// Propulsion power at each speed, W.
     pub power_w: Vec<f64>,

@@ -1,4 +1,4 @@
-//! The per-agent observation o_u[t] (eq. 35, "observation space" of Sec. V) and the global state
+//! The per-agent observation o_u[t] (eq. 25, "observation space" of Sec. V) and the global state
 //! s[t] of the centralised critic, as fixed-size normalised vectors (note 10, note 11).
 //!
 //! The same builder serves the training environment and a deployed gateway: it takes only what
@@ -154,7 +154,7 @@ impl ObservationLayout {
         )
     }
 
-    /// Writes o_u[t] (eq. 35) into `out` (length `dim()`): own position, propulsion power kappa_u,
+    /// Writes o_u[t] (eq. 25) into `out` (length `dim()`): own position, propulsion power kappa_u,
     /// CS, up to Lambda_max associated EDs `(position, gain in dB)`, the other UAVs
     /// (`others`, all of them: those beyond the sensing radius are left out here), and the
     /// remaining time. With `noise`, N(0, sigma_G^2) is added to each present gain feature.

@@ -1,5 +1,5 @@
 //! Non-learning policies, as decentralised agents: each UAV decides from its own observation
-//! (eq. 35) and the static scenario a deployment knows in advance (ED positions, CS, area,
+//! (eq. 25) and the static scenario a deployment knows in advance (ED positions, CS, area,
 //! quota, start positions), so a gateway node can fly them exactly as the episode runner does.
 
 use std::f64::consts::PI;

@@ -1,4 +1,4 @@
-//! The reward (Sec. V, eq. 36 "reward function" and the team reward), note 12.
+//! The reward (Sec. V: eq. 28 per agent, eq. 29 for the team), note 12.
 
 use crate::config::{AssociationReward, DistanceNorm, RewardCfg};
 

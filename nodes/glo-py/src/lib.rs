@@ -252,6 +252,26 @@ impl PyBatchEnv {
         self.step_result(py)
     }
 
+    /// Steps without building the results (for benchmarks, or callers that read `observe()`
+    /// later): MultiDiscrete n * U * 4 indices, or flat n * U with `flat=True`.
+    #[pyo3(signature = (actions, flat=false))]
+    fn step_only(
+        &mut self,
+        py: Python<'_>,
+        actions: PyReadonlyArray1<'_, i64>,
+        flat: bool,
+    ) -> PyResult<()> {
+        let a = actions.as_slice().map_err(value_error)?;
+        py.detach(|| {
+            if flat {
+                self.inner.step_flat(a)
+            } else {
+                self.inner.step_multi(a)
+            }
+        })
+        .map_err(value_error)
+    }
+
     /// Current observations and states without stepping.
     fn observe<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         self.obs_state(py)
@@ -409,7 +429,7 @@ impl PyEnv {
         let out = (
             obs,
             state,
-            PyArray1::from_slice(py, &s.reward),
+            PyArray1::from_vec(py, s.reward.iter().map(|&r| r as f32).collect::<Vec<f32>>()),
             s.done,
             info,
         );
@@ -508,7 +528,7 @@ fn gains(
     Ok(g)
 }
 
-/// The gain matrix G (linear), [U, V] (eqs. 8-10, 27).
+/// The gain matrix G (linear), [U, V] (eqs. 8-10 and the gain matrix of Sec. VI-A).
 #[pyfunction]
 fn gain_matrix<'py>(
     py: Python<'py>,

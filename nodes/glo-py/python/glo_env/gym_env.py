@@ -67,4 +67,5 @@ class UavLoraEnv(gym.Env):
 def register_envs() -> None:
     """Registers ``glo/UavLora-v0`` with Gymnasium (idempotent)."""
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="glo_env.gym_env:UavLoraEnv")
+        # EPyMARL's form returns per-agent reward lists, which the single-agent checker warns about.
+        gym.register(id=ENV_ID, entry_point="glo_env.gym_env:UavLoraEnv", disable_env_checker=True)
