@@ -615,6 +615,16 @@ impl Scenario {
                 ))
             }
         };
+        if self.seed > i64::MAX as u64 {
+            return Err(ConfigError::invalid(
+                "seed",
+                format!(
+                    "must be at most {} (TOML integers are signed 64-bit; got {})",
+                    i64::MAX,
+                    self.seed
+                ),
+            ));
+        }
         pos("area.x_max_m", self.area.x_max_m)?;
         pos("area.y_max_m", self.area.y_max_m)?;
         pos("time.t_total_s", self.time.t_total_s)?;
