@@ -43,12 +43,13 @@ pub fn gain_based(
         let mut best = UNASSOCIATED;
         let mut best_gain = f64::NEG_INFINITY;
         for (u, q) in uavs.iter().enumerate() {
-            let g = gains.get(u, v);
-            if !(g.is_finite() && g > 0.0) {
+            // In dB: the same order as the linear gains, finite exactly when G is finite and > 0.
+            let g = gains.get_db(u, v);
+            if !g.is_finite() {
                 return Err(ModelError::BadGain {
                     uav: u,
                     ed: v,
-                    value: g,
+                    value: gains.get(u, v),
                 });
             }
             if load[u] < cfg.quota && in_range(cfg, altitude_m, q, ed) && g > best_gain {

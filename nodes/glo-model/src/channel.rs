@@ -93,15 +93,15 @@ pub fn gain_from_path_loss(path_loss_db: f64) -> f64 {
     db_to_linear(-path_loss_db)
 }
 
-/// The gain matrix G[t] (Sec. VI-A) in dB (that is, -L^G2A) and linear, row-major U x V.
+/// The gain matrix G[t] (Sec. VI-A), row-major U x V, held in dB (that is, -L^G2A): the
+/// association compares gains, observations and the state use dB, and only the links of
+/// associated EDs need the linear value (`get`), so the model converts just those.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct GainMatrix {
     pub n_uavs: usize,
     pub n_eds: usize,
     /// G_{u,v} in dB, at `u * n_eds + v`.
     pub db: Vec<f64>,
-    /// G_{u,v} linear, at `u * n_eds + v`.
-    pub linear: Vec<f64>,
 }
 
 impl GainMatrix {
@@ -111,7 +111,6 @@ impl GainMatrix {
             n_uavs,
             n_eds,
             db: vec![0.0; n_uavs * n_eds],
-            linear: vec![0.0; n_uavs * n_eds],
         }
     }
 
@@ -137,16 +136,15 @@ impl GainMatrix {
                 });
             }
         }
-        let db = linear.iter().map(|&g| linear_to_db(g)).collect();
         Ok(GainMatrix {
             n_uavs,
             n_eds,
-            db,
-            linear,
+            db: linear.iter().map(|&g| linear_to_db(g)).collect(),
         })
     }
 
-    /// Fills the matrix for UAVs at `uavs` (altitude `altitude_m`) and EDs at `eds` (eqs. 8-10 and the gain matrix of Sec. VI-A).
+    /// Fills the matrix for UAVs at `uavs` (altitude `altitude_m`) and EDs at `eds` (eqs. 8-10
+    /// and the gain matrix of Sec. VI-A).
     pub fn fill(
         &mut self,
         cfg: &ChannelCfg,
@@ -160,17 +158,20 @@ impl GainMatrix {
         for (u, q) in uavs.iter().enumerate() {
             let row = u * self.n_eds;
             for (v, g) in eds.iter().enumerate() {
-                let l = pl.db((q - g).norm_squared());
-                self.db[row + v] = -l;
-                self.linear[row + v] = gain_from_path_loss(l);
+                self.db[row + v] = -pl.db((q - g).norm_squared());
             }
         }
     }
 
-    /// G_{u,v} linear.
+    /// G_{u,v} linear, 10^(G_dB / 10).
     #[inline]
     pub fn get(&self, u: usize, v: usize) -> f64 {
-        self.linear[u * self.n_eds + v]
+        db_to_linear(self.db[u * self.n_eds + v])
+    }
+
+    /// The whole matrix linear, row-major.
+    pub fn linear(&self) -> Vec<f64> {
+        self.db.iter().map(|&d| db_to_linear(d)).collect()
     }
 
     /// G_{u,v} in dB.

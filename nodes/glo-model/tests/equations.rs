@@ -197,7 +197,7 @@ fn gain_matrix_fill_2x3() {
         3.934910471583566e-09,
     ];
     close_all(&g.db, &db);
-    close_all(&g.linear, &lin);
+    close_all(&g.linear(), &lin);
     // Row-major accessors: G_{1,2} is entry 1 * 3 + 2.
     close(g.get(1, 2), 3.934910471583566e-09);
     close(g.get_db(0, 1), -76.4370113605649);
@@ -751,7 +751,6 @@ fn alg1_refuses_bad_gain() {
         n_uavs: 1,
         n_eds: 1,
         db: vec![f64::NAN],
-        linear: vec![f64::NAN],
     };
     let mut load = [0];
     let mut out = [0];

@@ -865,8 +865,8 @@ fn gain_based_refuses_bad_gains() {
         let gains = GainMatrix {
             n_uavs: 2,
             n_eds: 1,
-            db: vec![-90.0, -90.0],
-            linear: vec![1e-9, bad],
+            // G = bad in dB: NaN, -inf or +inf.
+            db: vec![-90.0, glo_model::channel::linear_to_db(bad)],
         };
         let mut load = vec![0; 2];
         let mut out = vec![0; 1];

@@ -537,7 +537,7 @@ fn gain_matrix<'py>(
     ed_xy: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let g = gains(scenario, &uav_xy, &ed_xy)?;
-    array(py, &g.linear, &[g.n_uavs, g.n_eds])
+    array(py, &g.linear(), &[g.n_uavs, g.n_eds])
 }
 
 fn gain_input(gains: &PyReadonlyArray2<'_, f64>) -> PyResult<GainMatrix> {
