@@ -395,20 +395,9 @@ impl Env {
         self.gains.fill(&m.scenario.channel, h, &self.pos, &m.eds);
         let cfg = &m.scenario.association;
         match cfg.scheme {
-            AssociationScheme::Gain => {
-                association::gain_based(
-                    cfg,
-                    h,
-                    &self.gains,
-                    &self.pos,
-                    &m.eds,
-                    &mut self.load,
-                    &mut self.assoc,
-                )
-                .expect("the model's own gains are finite and positive");
-            }
+            // Fixed: Algorithm 1 once at t = 0, kept afterwards.
             AssociationScheme::Fixed if self.t > 0 => {}
-            AssociationScheme::Fixed => {
+            AssociationScheme::Gain | AssociationScheme::Fixed => {
                 association::gain_based(
                     cfg,
                     h,
