@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Sets up everything on a fresh machine: the Python virtual environment `.venv` with the pinned
-# dependencies (requirements.txt) and the `glo_env` bindings built from the Rust model.
+# dependencies (requirements.txt), the `glo_env` bindings built from the Rust model, and the
+# `glo-train` package (policies/).
 # Needs cargo and python3 (>= 3.10) with venv. Usage: bash scripts/setup.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,4 +15,6 @@ echo "== installing pinned Python dependencies"
 echo "== building glo_env (PyO3) into .venv"
 VIRTUAL_ENV="$PWD/.venv" PATH="$PWD/.venv/bin:$PATH" \
   maturin develop --release --quiet -m nodes/glo-py/Cargo.toml
-.venv/bin/python -c "import glo_env; print('glo_env ready:', glo_env.__file__)"
+echo "== installing glo-train (policies/) into .venv"
+.venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e policies
+.venv/bin/python -c "import glo_env, glo_train; print('glo_env and glo_train ready')"

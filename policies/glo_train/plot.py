@@ -1,0 +1,49 @@
+"""Training curves of a run (progress.csv) as one PNG."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def _read(run: str | Path) -> list[dict]:
+    with open(Path(run) / "progress.jsonl") as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def _series(rows: list[dict], key: str):
+    pts = [(r["env_steps"], r[key]) for r in rows if key in r and r[key] is not None and not math.isnan(r[key])]
+    return list(zip(*pts)) if pts else ([], [])
+
+
+def plot_run(run: str | Path, out: str | Path) -> None:
+    rows = _read(run)
+    panels = [
+        ("episode_return", "team return (sum of r[t])"),
+        ("ee_mbit_per_j", "EE eq. 22, time avg (Mbit/J)"),
+        ("ee_global_mbit_per_j", "EE global (Mbit/J)"),
+        ("associated_mean", "EDs served (mean)"),
+        ("arrived", "UAVs at the CS at T"),
+        ("value_loss", "critic loss (normalised)"),
+    ]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
+    for ax, (key, title) in zip(axes.flat, panels):
+        ax.plot(*_series(rows, key), lw=1.2, label="training episodes (sampled actions)")
+        ek = f"eval_{key.replace('episode_return', 'reward_sum')}"
+        ex, ey = _series(rows, ek)
+        if ex:
+            ax.plot(ex, ey, "o-", ms=3, lw=1, label="greedy, held-out seeds")
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("environment steps")
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=8)
+    fig.suptitle(f"GLo-MAPPO training: {Path(run).name}")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,91 @@
+"""A short GLo-MAPPO run on a tiny scenario shows a learning signal, and exports a policy.
+
+Not a timed test: it asserts what the learner does with a fixed seed (single-threaded torch,
+seeded numpy and environment streams, so the run is reproducible)."""
+
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from glo_train.cli import main as glo_train  # noqa: E402
+from glo_train.export import load_card, sha256  # noqa: E402
+from glo_train.mappo import Config, train  # noqa: E402
+
+# 200 m x 200 m, CS in the corner, 20 steps of 0.5 s: the UAVs can reach the CS within the episode.
+TINY = [
+    "area.x_max_m=200",
+    "area.y_max_m=200",
+    "uav.cs=[180.0, 180.0]",
+    "time.steps=20",
+    "time.t_total_s=10.0",
+]
+
+
+def tiny_config(**kw):
+    base = dict(eds=10, sets=TINY, total_steps=8000, num_envs=16, layouts=2, rollout=20, eval_every=10**9,
+                eval_seeds=[1001, 1002], progress=False, checkpoint_every=10**6)
+    base.update(kw)
+    return Config(**base)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mappo")
+    result = train(tiny_config(), out)
+    rows = [json.loads(line) for line in open(out / "progress.jsonl")]
+    return out, rows, result
+
+
+def test_the_return_rises_and_the_critic_loss_falls(run):
+    _, rows, _ = run
+    assert len(rows) == 8000 // (16 * 20)
+    first, last = rows[:5], rows[-5:]
+    ret0 = np.mean([r["episode_return"] for r in first])
+    ret1 = np.mean([r["episode_return"] for r in last])
+    assert ret1 > ret0 + 0.5 * abs(ret0), (ret0, ret1)
+    v0 = np.mean([r["value_loss"] for r in first])
+    v1 = np.mean([r["value_loss"] for r in last])
+    assert v1 < 0.5 * v0, (v0, v1)
+    # Episodes of the fixed length T = 20 end together: every update after the first few sees them.
+    assert all(r["episodes"] > 0 for r in rows[1:])
+
+
+def test_progress_logs_and_the_final_evaluation(run):
+    out, rows, result = run
+    assert (out / "checkpoint.pt").exists()
+    header = open(out / "progress.csv").readline().strip().split(",")
+    for k in ["env_steps", "wall_s", "episode_return", "ee_mbit_per_j", "ed_tx_power_w", "associated_mean",
+              "collisions", "arrived", "policy_loss", "value_loss", "entropy", "eval_ee_mbit_per_j"]:
+        assert k in header, k
+    assert result["evaluations"] and result["evaluations"][-1]["env_steps"] == rows[-1]["env_steps"]
+
+
+def test_resume_continues_from_the_checkpoint(run, tmp_path):
+    out, rows, _ = run
+    cfg = tiny_config(total_steps=8000 + 2 * 16 * 20)
+    import shutil
+
+    shutil.copytree(out, tmp_path / "run", dirs_exist_ok=True)
+    train(cfg, tmp_path / "run", resume=str(tmp_path / "run" / "checkpoint.pt"))
+    more = [json.loads(line) for line in open(tmp_path / "run" / "progress.jsonl")]
+    assert [r["update"] for r in more[len(rows):]] == [len(rows) + 1, len(rows) + 2]
+    assert more[-1]["env_steps"] == 8000 + 2 * 16 * 20
+
+
+def test_export_writes_onnx_and_a_model_card(run, tmp_path):
+    out, _, _ = run
+    onnx_path = tmp_path / "tiny.onnx"
+    assert glo_train(["export", str(out / "checkpoint.pt"), "--out", str(onnx_path)]) == 0
+    card = load_card(tmp_path / "tiny.json")
+    assert card["onnx"]["sha256"] == sha256(onnx_path)
+    assert card["n_agents"] == 2 and card["hidden"] == 128
+    assert card["actions"]["nvec"] == [17, 6, 6, 5]
+    assert card["actions"]["sf"] == [7, 8, 9, 10, 11, 12]
+    assert card["observation"]["dim"] == 5 + 4 * 16 + 3 + 1
+    assert card["scenario"]["area"]["x_max_m"] == 200.0 and card["scenario"]["ed"]["count"] == 10
+    assert card["training"]["seed"] == 7 and card["training"]["env_steps"] == 8000
+    assert set(card["evaluation"]["per_seed"]) == {"1001", "1002"}
+    assert card["evaluation"]["onnxruntime_max_abs_diff"] <= 1e-5
