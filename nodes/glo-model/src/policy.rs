@@ -140,7 +140,8 @@ impl HeuristicPlan {
         let step_len = v_max * model.mobility.dt_s;
         let half_cone = sc.mobility.cone_deg.to_radians() / 2.0;
         let total_s = sc.time.t_total_s;
-        let home = home_points(model);
+        // End points as seen from the starts, for the time budget; final ones from the hover points.
+        let home = home_points(model, &model.starts);
         let mut claimed = vec![false; model.n_eds()];
         let grid = 40usize;
         let mut hover = Vec::with_capacity(n);
@@ -200,9 +201,12 @@ impl HeuristicPlan {
             for &(_, v) in mine.iter().take(sc.association.quota) {
                 claimed[v] = true;
             }
-            let back_steps = ((home[u] - p).norm() / step_len.max(1e-9)).ceil() as usize;
-            leave_at.push(sc.time.steps.saturating_sub(back_steps + 8));
             hover.push(p);
+        }
+        let home = home_points(model, &hover);
+        for (p, h) in hover.iter().zip(&home) {
+            let back_steps = ((h - p).norm() / step_len.max(1e-9)).ceil() as usize;
+            leave_at.push(sc.time.steps.saturating_sub(back_steps + 8));
         }
         HeuristicPlan {
             hover,
@@ -212,24 +216,45 @@ impl HeuristicPlan {
     }
 }
 
-/// End points around the CS: on a circle well inside the arrival radius, spaced by more than
-/// D_safe (the CS itself for a single UAV).
-fn home_points(model: &Model) -> Vec<Vector2<f64>> {
+/// End points around the CS, within the arrival radius: each UAV ends on the side it arrives
+/// from (the bearing of `approach[u]` seen from the CS), at 0.6 x the arrival radius, and UAVs
+/// arriving from similar sides are spread across their approach so that consecutive end points
+/// are at least 2 D_safe apart (the CS itself for a single UAV).
+fn home_points(model: &Model, approach: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
     let n = model.n_uavs();
     let cs = model.mobility.cs;
     if n == 1 {
         return vec![cs];
     }
     let d_safe = model.scenario.uav.d_safe_m;
-    let chord = 1.5 * d_safe.max(1.0);
-    let r = (chord / (2.0 * (PI / n as f64).sin())).min(0.8 * model.scenario.uav.arrival_radius_m);
-    (0..n)
-        .map(|k| {
-            let a = 2.0 * PI * k as f64 / n as f64 + PI / 4.0;
-            let p = cs + Vector2::new(a.cos(), a.sin()) * r;
-            mobility::clip_to_area(p, model.mobility.area)
-        })
-        .collect()
+    let r = (0.6 * model.scenario.uav.arrival_radius_m).max(2.0 * d_safe);
+    let min_gap = 2.0 * ((d_safe / r).min(1.0)).asin() * 1.05;
+    let bearing = |p: &Vector2<f64>| {
+        let d = p - cs;
+        if d.norm() < 1e-9 {
+            0.0
+        } else {
+            d.y.atan2(d.x)
+        }
+    };
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| bearing(&approach[a]).total_cmp(&bearing(&approach[b])));
+    let mut angle: Vec<f64> = order.iter().map(|&u| bearing(&approach[u])).collect();
+    for k in 1..n {
+        if angle[k] - angle[k - 1] < min_gap {
+            angle[k] = angle[k - 1] + min_gap;
+        }
+    }
+    // Centre the spread block on the mean of the approach bearings.
+    let shift = order.iter().map(|&u| bearing(&approach[u])).sum::<f64>() / n as f64
+        - angle.iter().sum::<f64>() / n as f64;
+    let mut home = vec![cs; n];
+    for (k, &u) in order.iter().enumerate() {
+        let a = angle[k] + shift;
+        home[u] =
+            mobility::clip_to_area(cs + Vector2::new(a.cos(), a.sin()) * r, model.mobility.area);
+    }
+    home
 }
 
 /// A heuristic a competent engineer would write: fly to the planned hover point over the densest
@@ -248,6 +273,7 @@ pub struct HeuristicAgent {
     feasible: Vec<bool>,
     dt: f64,
     cs: Vector2<f64>,
+    area: [f64; 2],
     obs: crate::observation::ObservationLayout,
     thresholds_db: Vec<f64>,
     tp_dbm: Vec<f64>,
@@ -270,6 +296,7 @@ impl HeuristicAgent {
             feasible: model.mobility.feasible.clone(),
             dt: model.mobility.dt_s,
             cs: model.mobility.cs,
+            area: model.mobility.area,
             obs: model.obs.clone(),
             thresholds_db: sc.lora.snr_threshold_db.clone(),
             tp_dbm: sc.lora.tp_dbm.clone(),
@@ -277,33 +304,26 @@ impl HeuristicAgent {
         }
     }
 
-    /// Direction and speed indices that take `pos` closest to `target` this step.
+    /// Direction and speed indices whose move (eqs. 1-2, clipped to the area) ends closest to
+    /// `target`, hovering when no move gets closer (ties: the slower move).
     fn steer(&self, pos: &Vector2<f64>, target: &Vector2<f64>) -> (usize, usize) {
         let mid = self.directions.len() / 2;
-        let to = target - pos;
-        let dist = to.norm();
-        if dist < 0.5 * self.speeds.get(1).copied().unwrap_or(0.0) * self.dt {
-            return (mid, 0);
+        let mut best = (mid, 0, (pos - target).norm());
+        for (d, &theta) in self.directions.iter().enumerate() {
+            let h = mobility::heading(pos, &self.cs, theta);
+            for (s, &speed) in self.speeds.iter().enumerate().skip(1) {
+                if !self.feasible[s] {
+                    continue;
+                }
+                let next =
+                    mobility::clip_to_area(mobility::advance(pos, h, speed, self.dt), self.area);
+                let dist = (next - target).norm();
+                if dist < best.2 - 1e-9 {
+                    best = (d, s, dist);
+                }
+            }
         }
-        // theta = bearing to the CS - desired heading (eq. 1 solved for theta).
-        let to_cs = self.cs - pos;
-        let theta = (to_cs.y.atan2(to_cs.x) - to.y.atan2(to.x) + PI).rem_euclid(2.0 * PI) - PI;
-        let dir = (0..self.directions.len())
-            .min_by(|&a, &b| {
-                (self.directions[a] - theta)
-                    .abs()
-                    .total_cmp(&(self.directions[b] - theta).abs())
-            })
-            .unwrap_or(mid);
-        let speed = (0..self.speeds.len())
-            .filter(|&s| self.feasible[s])
-            .min_by(|&a, &b| {
-                (self.speeds[a] * self.dt - dist)
-                    .abs()
-                    .total_cmp(&(self.speeds[b] * self.dt - dist).abs())
-            })
-            .unwrap_or(0);
-        (dir, speed)
+        (best.0, best.1)
     }
 
     /// SF and TP indices: SF tried from the UAV's own offset upwards, the first at which every
