@@ -10,11 +10,11 @@ cargo fmt --all -- --check
 echo "== lint"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
-echo "== Rust tests (release: the property tests run whole episodes)"
-cargo test --workspace --all-targets --release --locked
-
-echo "== set-up for the Python tests"
+echo "== set-up: .venv with the pinned Python packages and the glo_env bindings"
 bash scripts/setup.sh
+
+echo "== Rust tests (release: the property tests run whole episodes; the ONNX tests use .venv's onnxruntime)"
+cargo test --workspace --all-targets --release --locked
 
 echo "== Python tests"
 .venv/bin/python -m pytest -q tests/python

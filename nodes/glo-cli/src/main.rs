@@ -2,7 +2,7 @@
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
@@ -10,7 +10,9 @@ use clap::{Args, Parser, Subcommand};
 use glo_model::config::ABLATIONS;
 use glo_model::episode::{run_episode, TraceHeader, TraceStep};
 use glo_model::policy::builtin_agent;
-use glo_model::{BuiltinPolicy, Env, EpisodeSummary, Model, Scenario};
+use glo_model::{AgentPolicy, BuiltinPolicy, Env, EpisodeSummary, Model, Scenario};
+use glo_policy::{BackendChoice, OnnxPolicy};
+use serde::Deserialize;
 use serde_json::json;
 
 #[derive(Parser)]
@@ -34,6 +36,74 @@ enum Command {
     Episode(EpisodeArgs),
     /// Print the full scenario (defaults, file and overrides merged) as TOML.
     Scenario(ScenarioArgs),
+    /// Check or run an exported policy (NAME.onnx beside its model card NAME.json).
+    #[command(subcommand)]
+    Policy(PolicyCommand),
+}
+
+#[derive(Subcommand)]
+enum PolicyCommand {
+    /// Check a policy against a scenario: the card, the ONNX file's sha256, the observation
+    /// layout, U and the action tables; load it and dry-run it. Prints the result as JSON.
+    Check(PolicyCheckArgs),
+    /// Run a policy on given inputs, in consecutive batches, and print every output as JSON
+    /// (for parity tests). FILE.json: {"obs": [[...], ...], "h": [[...], ...], "agent": [...]}.
+    Run(PolicyRunArgs),
+}
+
+#[derive(Args)]
+struct PolicyCheckArgs {
+    /// The policy's ONNX file; its model card is the same path with .json.
+    #[arg(value_name = "PATH.onnx")]
+    onnx: PathBuf,
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// ONNX backend: auto (ONNX Runtime when its library is found, else tract), ort, tract.
+    #[arg(long, default_value = "auto")]
+    onnx_backend: BackendChoice,
+}
+
+#[derive(Args)]
+struct PolicyRunArgs {
+    /// The policy's ONNX file; its model card is the same path with .json.
+    #[arg(value_name = "PATH.onnx")]
+    onnx: PathBuf,
+    /// Inputs: {"obs": [[...], ...], "h": [[...], ...], "agent": [...]}, one entry per row.
+    #[arg(long, value_name = "FILE.json")]
+    inputs: PathBuf,
+    /// ONNX backend: auto, ort or tract.
+    #[arg(long, default_value = "auto")]
+    backend: BackendChoice,
+    /// Rows per run; the last batch holds the rest.
+    #[arg(long, default_value_t = 1, value_name = "B")]
+    batch: usize,
+}
+
+/// What flies the UAVs: a built-in policy or an exported one.
+#[derive(Clone, Debug)]
+enum PolicyArg {
+    Builtin(BuiltinPolicy),
+    Onnx(PathBuf),
+}
+
+impl std::str::FromStr for PolicyArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if let Ok(b) = s.parse::<BuiltinPolicy>() {
+            return Ok(PolicyArg::Builtin(b));
+        }
+        let p = Path::new(s);
+        match p.extension().and_then(|e| e.to_str()) {
+            Some("onnx") => Ok(PolicyArg::Onnx(p.to_path_buf())),
+            Some("json") => Err(format!(
+                "`{s}` is a model card: pass its ONNX file, {}",
+                p.with_extension("onnx").display()
+            )),
+            _ => Err(format!(
+                "unknown policy `{s}` (random, heuristic, or PATH.onnx of an exported policy)"
+            )),
+        }
+    }
 }
 
 #[derive(Args)]
@@ -63,9 +133,18 @@ struct ScenarioArgs {
 struct EpisodeArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
-    /// Policy flown by every UAV: `random` or `heuristic`.
-    #[arg(long, default_value = "heuristic")]
-    policy: BuiltinPolicy,
+    /// Policy flown by every UAV: `random`, `heuristic`, or an exported policy PATH.onnx
+    /// (its model card PATH.json must fit the scenario).
+    #[arg(
+        long,
+        default_value = "heuristic",
+        value_name = "random|heuristic|PATH.onnx"
+    )]
+    policy: PolicyArg,
+    /// ONNX backend of an exported policy: auto (ONNX Runtime when its library is found, from
+    /// ORT_DYLIB_PATH or the project's .venv, else tract), ort, tract.
+    #[arg(long, default_value = "auto")]
+    onnx_backend: BackendChoice,
     /// Number of episodes (0, 1, ...); the summary is their mean.
     #[arg(long, default_value_t = 1)]
     episodes: u64,
@@ -116,7 +195,8 @@ impl ScenarioArgs {
 fn main() -> Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,ort=warn".into()),
         )
         .with_writer(std::io::stderr)
         .init();
@@ -126,7 +206,120 @@ fn main() -> Result<()> {
             print!("{}", args.load()?.to_toml_string());
             Ok(())
         }
+        Command::Policy(PolicyCommand::Check(args)) => policy_check(args),
+        Command::Policy(PolicyCommand::Run(args)) => policy_run(args),
     }
+}
+
+/// Loads an exported policy to fly `model`, logging the training scenario's other differences.
+fn load_policy(
+    path: &Path,
+    model: &Model,
+    backend: BackendChoice,
+) -> Result<(OnnxPolicy, Vec<String>)> {
+    let (policy, check) = OnnxPolicy::load(path, model, backend)?;
+    if !check.scenario_differences.is_empty() {
+        tracing::warn!(
+            policy = %policy.name(),
+            keys = ?check.scenario_differences,
+            "the policy was trained on a scenario that differs in these keys"
+        );
+    }
+    Ok((policy, check.scenario_differences))
+}
+
+fn policy_check(args: PolicyCheckArgs) -> Result<()> {
+    let model = Model::new(args.scenario.load()?)?;
+    let (policy, differences) = load_policy(&args.onnx, &model, args.onnx_backend)?;
+    let card = policy.card();
+    let v = json!({
+        "ok": true,
+        "policy": card.name,
+        "onnx": args.onnx,
+        "card": glo_policy::card_path(&args.onnx),
+        "sha256": card.onnx.sha256,
+        "backend": policy.backend_name(),
+        "n_agents": card.n_agents,
+        "observation": {"version": card.observation.version, "dim": card.observation.dim},
+        "actions": {"nvec": card.actions.nvec},
+        "hidden": card.hidden,
+        "scenario_differences": differences,
+    });
+    println!("{}", serde_json::to_string_pretty(&v)?);
+    Ok(())
+}
+
+/// The inputs of `glo policy run`.
+#[derive(Deserialize)]
+struct RunInputs {
+    obs: Vec<Vec<f32>>,
+    h: Vec<Vec<f32>>,
+    agent: Vec<i64>,
+}
+
+fn policy_run(args: PolicyRunArgs) -> Result<()> {
+    if args.batch == 0 {
+        bail!("--batch must be at least 1");
+    }
+    let policy = OnnxPolicy::open(&args.onnx, args.backend)?;
+    let text = std::fs::read_to_string(&args.inputs)
+        .with_context(|| format!("reading {}", args.inputs.display()))?;
+    let inputs: RunInputs = serde_json::from_str(&text)
+        .with_context(|| format!("parsing {}", args.inputs.display()))?;
+    let rows = inputs.agent.len();
+    if inputs.obs.len() != rows || inputs.h.len() != rows {
+        bail!(
+            "{}: obs has {} rows, h {} and agent {}; they must be equal",
+            args.inputs.display(),
+            inputs.obs.len(),
+            inputs.h.len(),
+            rows
+        );
+    }
+    let (d, hd) = (policy.obs_dim(), policy.hidden());
+    for (name, table, len) in [("obs", &inputs.obs, d), ("h", &inputs.h, hd)] {
+        if let Some((i, r)) = table.iter().enumerate().find(|(_, r)| r.len() != len) {
+            bail!(
+                "{}: {name}[{i}] has {} values, expected {len}",
+                args.inputs.display(),
+                r.len()
+            );
+        }
+    }
+    let mut heads: [Vec<Vec<f32>>; 4] = Default::default();
+    let mut h_next = Vec::with_capacity(rows);
+    let mut greedy = Vec::with_capacity(rows);
+    let mut start = 0;
+    while start < rows {
+        let b = args.batch.min(rows - start);
+        let obs: Vec<f32> = inputs.obs[start..start + b].concat();
+        let h: Vec<f32> = inputs.h[start..start + b].concat();
+        let out = policy
+            .run(&obs, &h, &inputs.agent[start..start + b], b)
+            .with_context(|| format!("rows {start}..{}", start + b))?;
+        for r in 0..b {
+            for (k, head) in heads.iter_mut().enumerate() {
+                head.push(out.row_logits(k, r).to_vec());
+            }
+            h_next.push(out.row_h_next(r).to_vec());
+            greedy.push(out.greedy(r));
+        }
+        start += b;
+    }
+    let [direction, speed, sf, tp] = heads;
+    let v = json!({
+        "policy": policy.name(),
+        "backend": policy.backend_name(),
+        "batch": args.batch,
+        "direction": direction,
+        "speed": speed,
+        "sf": sf,
+        "tp": tp,
+        "h_next": h_next,
+        "greedy": greedy,
+    });
+    println!("{}", serde_json::to_string(&v)?);
+    Ok(())
 }
 
 fn episode(args: EpisodeArgs) -> Result<()> {
@@ -142,9 +335,20 @@ fn episode(args: EpisodeArgs) -> Result<()> {
         "running episodes"
     );
     let mut env = Env::new(Arc::clone(&model), 0);
-    let mut agents: Vec<_> = (0..n)
-        .map(|u| builtin_agent(args.policy, &model, 0, u))
-        .collect();
+    let (mut agents, policy, onnx): (Vec<Box<dyn AgentPolicy>>, String, _) = match &args.policy {
+        PolicyArg::Builtin(kind) => (
+            (0..n).map(|u| builtin_agent(*kind, &model, 0, u)).collect(),
+            match kind {
+                BuiltinPolicy::Random => "random".to_string(),
+                BuiltinPolicy::Heuristic => "heuristic".to_string(),
+            },
+            None,
+        ),
+        PolicyArg::Onnx(path) => {
+            let (p, _) = load_policy(path, &model, args.onnx_backend)?;
+            (p.agents(), p.name().to_string(), Some(p))
+        }
+    };
     let mut trace = match &args.trace {
         Some(path) => {
             let mut w = BufWriter::new(
@@ -177,11 +381,17 @@ fn episode(args: EpisodeArgs) -> Result<()> {
     if let Some(mut w) = trace {
         w.flush().context("writing the trace")?;
     }
+    if let Some(p) = &onnx {
+        if p.failures() > 0 {
+            bail!(
+                "policy {} failed at {} UAV-steps (errors logged above; those UAVs hovered), so \
+                 the episodes do not show the policy",
+                p.name(),
+                p.failures()
+            );
+        }
+    }
     let mean = mean_summary(&summaries);
-    let policy = match args.policy {
-        BuiltinPolicy::Random => "random",
-        BuiltinPolicy::Heuristic => "heuristic",
-    };
     if args.json {
         let mut v = serde_json::to_value(&mean)?;
         let o = v.as_object_mut().expect("a summary is an object");
@@ -195,7 +405,7 @@ fn episode(args: EpisodeArgs) -> Result<()> {
         }
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        print_table(policy, &model, summaries.len(), &mean);
+        print_table(&policy, &model, summaries.len(), &mean);
     }
     Ok(())
 }
