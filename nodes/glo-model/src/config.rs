@@ -88,6 +88,13 @@ pub struct MobilityCfg {
     pub direction_steps: usize,
     /// M: speeds 0, S_max/M, ..., S_max (M + 1 values).
     pub speed_steps: usize,
+    /// Return-to-home failsafe (extension, off by default): once the remaining steps are no more
+    /// than the flight to the UAV's end point near the CS plus `return_margin_steps`, the move of
+    /// its action is replaced by the best move towards that point until T (SF and TP stay the
+    /// policy's), as an autopilot's RTL would.
+    pub return_to_home: bool,
+    /// Spare steps of the return-to-home failsafe.
+    pub return_margin_steps: usize,
 }
 
 /// Unit of the elevation angle in the LoS probability (eq. 8).
@@ -363,6 +370,8 @@ impl Default for MobilityCfg {
             cone_deg: 120.0,
             direction_steps: 16,
             speed_steps: 5,
+            return_to_home: false,
+            return_margin_steps: 4,
         }
     }
 }
@@ -479,6 +488,7 @@ pub const ABLATIONS: &[(&str, &[&str])] = &[
         ],
     ),
     ("random-association", &["association.scheme=\"random\""]),
+    ("return-to-home", &["mobility.return_to_home=true"]),
     ("fixed-association", &["association.scheme=\"fixed\""]),
 ];
 

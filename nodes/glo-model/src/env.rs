@@ -40,6 +40,8 @@ pub struct Model {
     pub starts: Vec<Vector2<f64>>,
     /// Area diagonal in metres (d_cs normalisation).
     pub diagonal_m: f64,
+    /// End point of each UAV near the CS (return-to-home failsafe), from its start bearing.
+    pub home: Vec<Vector2<f64>>,
     /// Index of the ablation's fixed SF and TP in the action tables.
     pub fixed_sf_idx: usize,
     pub fixed_tp_idx: usize,
@@ -114,9 +116,12 @@ impl Model {
                 .iter()
                 .position(|&p| p == sc.ablation.fixed_tp_dbm),
         )?;
+        let mobility = Mobility::new(sc);
+        let starts = start_positions(sc);
+        let home = mobility.home_points(&starts, sc.uav.arrival_radius_m);
         Ok(Model {
             link: LinkParams::new(sc),
-            mobility: Mobility::new(sc),
+            mobility,
             actions: ActionSpace::new(sc),
             obs: ObservationLayout::new(sc),
             state: StateLayout {
@@ -124,7 +129,8 @@ impl Model {
                 n_eds: sc.ed.count,
             },
             eds: place_eds(sc),
-            starts: start_positions(sc),
+            starts,
+            home,
             diagonal_m: sc.area.x_max_m.hypot(sc.area.y_max_m),
             fixed_sf_idx,
             fixed_tp_idx,
@@ -187,6 +193,8 @@ pub struct StepMetrics {
     pub tp_idx: Vec<usize>,
     /// Propulsion power of the move, W.
     pub p_prop_w: Vec<f64>,
+    /// Whether the return-to-home failsafe flew this UAV's move.
+    pub returning: Vec<bool>,
     /// The links of step t.
     pub links: LinkMetrics,
     /// sum_u lambda_u zeta_u[t], bit/J (one term of eq. 22).
@@ -217,6 +225,7 @@ impl StepMetrics {
             sf_idx: vec![0; n_uavs],
             tp_idx: vec![0; n_uavs],
             p_prop_w: vec![0.0; n_uavs],
+            returning: vec![false; n_uavs],
             links: LinkMetrics::new(n_uavs, n_eds),
             collision: vec![false; n_uavs],
             d_cs_m: vec![0.0; n_uavs],
@@ -385,6 +394,7 @@ impl Env {
             );
         }
         self.acc.reset(m.n_uavs());
+        self.last.returning.iter_mut().for_each(|r| *r = false);
         self.update_channel();
     }
 
@@ -446,6 +456,21 @@ impl Env {
             last.speed_idx[u] = a.speed;
             last.sf_idx[u] = m.effective_sf(a.sf);
             last.tp_idx[u] = m.effective_tp(a.tp);
+        }
+        // Return-to-home failsafe: replace the move once the remaining steps only just suffice.
+        if m.scenario.mobility.return_to_home {
+            let left = m.steps() - self.t;
+            for u in 0..n {
+                let need = m.mobility.steps_to(&self.pos[u], &m.home[u]);
+                if last.returning[u]
+                    || left <= need.saturating_add(m.scenario.mobility.return_margin_steps)
+                {
+                    last.returning[u] = true;
+                    let (d, s) = m.mobility.best_move(&self.pos[u], &m.home[u]);
+                    last.direction_idx[u] = d;
+                    last.speed_idx[u] = s;
+                }
+            }
         }
         // 1. Links of step t (eqs. 18-22).
         last.links.compute(

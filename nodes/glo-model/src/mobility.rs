@@ -131,3 +131,79 @@ impl Mobility {
         }
     }
 }
+
+impl Mobility {
+    /// The direction and speed indices whose move (eqs. 1-2, clipped to the area) ends closest
+    /// to `target`; hovering when no move gets closer (ties: the slower move).
+    pub fn best_move(&self, pos: &Vector2<f64>, target: &Vector2<f64>) -> (usize, usize) {
+        let mid = self.directions_rad.len() / 2;
+        let mut best = (mid, 0, (pos - target).norm());
+        for (d, &theta) in self.directions_rad.iter().enumerate() {
+            let h = heading(pos, &self.cs, theta);
+            for (s, &speed) in self.speeds_mps.iter().enumerate().skip(1) {
+                if !self.feasible[s] {
+                    continue;
+                }
+                let next = clip_to_area(advance(pos, h, speed, self.dt_s), self.area);
+                let dist = (next - target).norm();
+                if dist < best.2 - 1e-9 {
+                    best = (d, s, dist);
+                }
+            }
+        }
+        (best.0, best.1)
+    }
+
+    /// Steps needed to fly from `pos` to `target` at the fastest feasible speed.
+    pub fn steps_to(&self, pos: &Vector2<f64>, target: &Vector2<f64>) -> usize {
+        let step = self.max_feasible_speed_mps() * self.dt_s;
+        if step <= 0.0 {
+            return usize::MAX;
+        }
+        ((pos - target).norm() / step).ceil() as usize
+    }
+
+    /// End points around the CS within the arrival radius, one per UAV: each ends on the side
+    /// it arrives from (the bearing of `approach[u]` seen from the CS), at 0.6 x the arrival
+    /// radius, and UAVs arriving from similar sides are spread across their approach so that
+    /// neighbouring end points are at least 2 D_safe apart (the CS itself for a single UAV).
+    pub fn home_points(
+        &self,
+        approach: &[Vector2<f64>],
+        arrival_radius_m: f64,
+    ) -> Vec<Vector2<f64>> {
+        let n = approach.len();
+        let cs = self.cs;
+        if n <= 1 {
+            return vec![cs; n];
+        }
+        let d_safe = self.d_safe_m;
+        let r = (0.6 * arrival_radius_m).max(2.0 * d_safe);
+        let min_gap = 2.0 * ((d_safe / r).min(1.0)).asin() * 1.05;
+        let bearing = |p: &Vector2<f64>| {
+            let d = p - cs;
+            if d.norm() < 1e-9 {
+                0.0
+            } else {
+                d.y.atan2(d.x)
+            }
+        };
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| bearing(&approach[a]).total_cmp(&bearing(&approach[b])));
+        let mut angle: Vec<f64> = order.iter().map(|&u| bearing(&approach[u])).collect();
+        for k in 1..n {
+            if angle[k] - angle[k - 1] < min_gap {
+                angle[k] = angle[k - 1] + min_gap;
+            }
+        }
+        // Centre the spread block on the mean of the approach bearings.
+        let shift = order.iter().map(|&u| bearing(&approach[u])).sum::<f64>() / n as f64
+            - angle.iter().sum::<f64>() / n as f64;
+        let mut home = vec![cs; n];
+        for (k, &u) in order.iter().enumerate() {
+            let a = angle[k] + shift;
+            home[u] = clip_to_area(cs + Vector2::new(a.cos(), a.sin()) * r, self.area);
+        }
+        home
+    }
+}

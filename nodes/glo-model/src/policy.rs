@@ -140,8 +140,8 @@ impl HeuristicPlan {
         let step_len = v_max * model.mobility.dt_s;
         let half_cone = sc.mobility.cone_deg.to_radians() / 2.0;
         let total_s = sc.time.t_total_s;
-        // End points as seen from the starts, for the time budget; final ones from the hover points.
-        let home = home_points(model, &model.starts);
+        // For the time budget: the end points seen from the starts (the model's own).
+        let home = &model.home;
         let mut claimed = vec![false; model.n_eds()];
         let grid = 40usize;
         let mut hover = Vec::with_capacity(n);
@@ -203,7 +203,9 @@ impl HeuristicPlan {
             }
             hover.push(p);
         }
-        let home = home_points(model, &hover);
+        // End points on the side each UAV arrives from (its hover point): crossing paths near
+        // the CS are what would bring two UAVs within D_safe.
+        let home = model.mobility.home_points(&hover, sc.uav.arrival_radius_m);
         for (p, h) in hover.iter().zip(&home) {
             let back_steps = ((h - p).norm() / step_len.max(1e-9)).ceil() as usize;
             leave_at.push(sc.time.steps.saturating_sub(back_steps + 8));
@@ -214,47 +216,6 @@ impl HeuristicPlan {
             home,
         }
     }
-}
-
-/// End points around the CS, within the arrival radius: each UAV ends on the side it arrives
-/// from (the bearing of `approach[u]` seen from the CS), at 0.6 x the arrival radius, and UAVs
-/// arriving from similar sides are spread across their approach so that consecutive end points
-/// are at least 2 D_safe apart (the CS itself for a single UAV).
-fn home_points(model: &Model, approach: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
-    let n = model.n_uavs();
-    let cs = model.mobility.cs;
-    if n == 1 {
-        return vec![cs];
-    }
-    let d_safe = model.scenario.uav.d_safe_m;
-    let r = (0.6 * model.scenario.uav.arrival_radius_m).max(2.0 * d_safe);
-    let min_gap = 2.0 * ((d_safe / r).min(1.0)).asin() * 1.05;
-    let bearing = |p: &Vector2<f64>| {
-        let d = p - cs;
-        if d.norm() < 1e-9 {
-            0.0
-        } else {
-            d.y.atan2(d.x)
-        }
-    };
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| bearing(&approach[a]).total_cmp(&bearing(&approach[b])));
-    let mut angle: Vec<f64> = order.iter().map(|&u| bearing(&approach[u])).collect();
-    for k in 1..n {
-        if angle[k] - angle[k - 1] < min_gap {
-            angle[k] = angle[k - 1] + min_gap;
-        }
-    }
-    // Centre the spread block on the mean of the approach bearings.
-    let shift = order.iter().map(|&u| bearing(&approach[u])).sum::<f64>() / n as f64
-        - angle.iter().sum::<f64>() / n as f64;
-    let mut home = vec![cs; n];
-    for (k, &u) in order.iter().enumerate() {
-        let a = angle[k] + shift;
-        home[u] =
-            mobility::clip_to_area(cs + Vector2::new(a.cos(), a.sin()) * r, model.mobility.area);
-    }
-    home
 }
 
 /// A heuristic a competent engineer would write: fly to the planned hover point over the densest
@@ -268,12 +229,7 @@ pub struct HeuristicAgent {
     hover: Vector2<f64>,
     home: Vector2<f64>,
     leave_at: usize,
-    directions: Vec<f64>,
-    speeds: Vec<f64>,
-    feasible: Vec<bool>,
-    dt: f64,
-    cs: Vector2<f64>,
-    area: [f64; 2],
+    mobility: mobility::Mobility,
     obs: crate::observation::ObservationLayout,
     thresholds_db: Vec<f64>,
     tp_dbm: Vec<f64>,
@@ -291,39 +247,12 @@ impl HeuristicAgent {
             hover: plan.hover[uav],
             home: plan.home[uav],
             leave_at: plan.leave_at[uav],
-            directions: model.mobility.directions_rad.clone(),
-            speeds: model.mobility.speeds_mps.clone(),
-            feasible: model.mobility.feasible.clone(),
-            dt: model.mobility.dt_s,
-            cs: model.mobility.cs,
-            area: model.mobility.area,
+            mobility: model.mobility.clone(),
             obs: model.obs.clone(),
             thresholds_db: sc.lora.snr_threshold_db.clone(),
             tp_dbm: sc.lora.tp_dbm.clone(),
             noise_dbm: sc.channel.noise_dbm,
         }
-    }
-
-    /// Direction and speed indices whose move (eqs. 1-2, clipped to the area) ends closest to
-    /// `target`, hovering when no move gets closer (ties: the slower move).
-    fn steer(&self, pos: &Vector2<f64>, target: &Vector2<f64>) -> (usize, usize) {
-        let mid = self.directions.len() / 2;
-        let mut best = (mid, 0, (pos - target).norm());
-        for (d, &theta) in self.directions.iter().enumerate() {
-            let h = mobility::heading(pos, &self.cs, theta);
-            for (s, &speed) in self.speeds.iter().enumerate().skip(1) {
-                if !self.feasible[s] {
-                    continue;
-                }
-                let next =
-                    mobility::clip_to_area(mobility::advance(pos, h, speed, self.dt), self.area);
-                let dist = (next - target).norm();
-                if dist < best.2 - 1e-9 {
-                    best = (d, s, dist);
-                }
-            }
-        }
-        (best.0, best.1)
     }
 
     /// SF and TP indices: SF tried from the UAV's own offset upwards, the first at which every
@@ -366,7 +295,7 @@ impl AgentPolicy for HeuristicAgent {
         } else {
             self.hover
         };
-        let (direction, speed) = self.steer(&pos, &target);
+        let (direction, speed) = self.mobility.best_move(&pos, &target);
         let (sf, tp) = self.lora(obs);
         self.t += 1;
         Action {
