@@ -134,7 +134,8 @@ struct EpisodeArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
     /// Policy flown by every UAV: `random`, `heuristic`, or an exported policy PATH.onnx
-    /// (its model card PATH.json must fit the scenario).
+    /// (its model card PATH.json must fit the scenario). With PATH.onnx and no --scenario, the
+    /// scenario starts from the card's training scenario (then --seed, --set, ... apply).
     #[arg(
         long,
         default_value = "heuristic",
@@ -156,16 +157,49 @@ struct EpisodeArgs {
     json: bool,
 }
 
+/// The training scenario recorded in a policy's model card.
+fn card_scenario(onnx: &Path) -> Result<Scenario> {
+    fn to_toml(v: &serde_json::Value) -> Option<toml::Value> {
+        Some(match v {
+            serde_json::Value::Bool(b) => toml::Value::Boolean(*b),
+            serde_json::Value::Number(n) => match n.as_i64() {
+                Some(i) => toml::Value::Integer(i),
+                None => toml::Value::Float(n.as_f64()?),
+            },
+            serde_json::Value::String(s) => toml::Value::String(s.clone()),
+            serde_json::Value::Array(a) => {
+                toml::Value::Array(a.iter().map(to_toml).collect::<Option<_>>()?)
+            }
+            serde_json::Value::Object(o) => toml::Value::Table(
+                o.iter()
+                    .map(|(k, v)| Some((k.clone(), to_toml(v)?)))
+                    .collect::<Option<_>>()?,
+            ),
+            serde_json::Value::Null => return None,
+        })
+    }
+    let path = glo_policy::card_path(onnx);
+    let card = glo_policy::ModelCard::read(&path)?;
+    let origin = format!("the training scenario of {}", path.display());
+    let table = to_toml(&card.scenario).with_context(|| format!("{origin} has a null value"))?;
+    Ok(Scenario::from_toml_str(&toml::to_string(&table)?, &origin)?)
+}
+
 impl ScenarioArgs {
     /// Merges defaults, the file, the flags, the ablations and the overrides, in that order.
     fn load(&self) -> Result<Scenario> {
+        self.load_over(Scenario::default())
+    }
+
+    /// As `load`, with `base` in place of the defaults when no --scenario file is given.
+    fn load_over(&self, base: Scenario) -> Result<Scenario> {
         let mut sc = match &self.scenario {
             Some(path) => {
                 let text = std::fs::read_to_string(path)
                     .with_context(|| format!("reading scenario file {}", path.display()))?;
                 Scenario::from_toml_str(&text, &path.display().to_string())?
             }
-            None => Scenario::default(),
+            None => base,
         };
         let mut sets = Vec::new();
         if let Some(u) = self.uavs {
@@ -323,7 +357,12 @@ fn policy_run(args: PolicyRunArgs) -> Result<()> {
 }
 
 fn episode(args: EpisodeArgs) -> Result<()> {
-    let sc = args.scenario.load()?;
+    let sc = match &args.policy {
+        PolicyArg::Onnx(path) if args.scenario.scenario.is_none() => {
+            args.scenario.load_over(card_scenario(path)?)?
+        }
+        _ => args.scenario.load()?,
+    };
     let model = Arc::new(Model::new(sc)?);
     let n = model.n_uavs();
     tracing::info!(
