@@ -298,3 +298,57 @@ fn an_exported_policy_flies_a_mission_on_both_backends() {
     assert_eq!(runs[0]["greedy"], runs[1]["greedy"]);
     assert_eq!(runs[0]["greedy"], runs[2]["greedy"]);
 }
+
+/// Train-deploy parity for every shipped policy: its model card records the greedy evaluation
+/// that training ran (PyTorch actors in glo_env); flying the ONNX file with `glo episode` (Rust
+/// environment, tract, the card's training scenario with the evaluation seed) gives the same
+/// figures.
+#[test]
+fn shipped_policies_fly_as_their_cards_recorded() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../policies");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(&root).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) != Some("onnx") {
+            continue;
+        }
+        let card = ModelCard::read(&glo_policy::card_path(&path)).unwrap();
+        let per_seed = card.evaluation["per_seed"]
+            .as_object()
+            .expect("the card has an evaluation");
+        for (seed, expected) in per_seed {
+            let out = glo()
+                .args(["episode", "--policy"])
+                .arg(&path)
+                .args(["--onnx-backend", "tract", "--seed", seed, "--json"])
+                .output()
+                .unwrap();
+            assert!(out.status.success(), "{}: {}", path.display(), stderr(&out));
+            let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            for key in [
+                "ee_mbit_per_j",
+                "ee_global_mbit_per_j",
+                "reward_sum",
+                "associated_mean",
+                "ed_tx_power_w",
+            ] {
+                let (a, b) = (got[key].as_f64().unwrap(), expected[key].as_f64().unwrap());
+                assert!(
+                    (a - b).abs() <= 1e-6 * a.abs().max(b.abs()).max(1e-9),
+                    "{} seed {seed} {key}: glo {a} vs card {b}",
+                    path.display()
+                );
+            }
+            for key in ["collisions", "arrived"] {
+                assert_eq!(
+                    got[key].as_f64().unwrap(),
+                    expected[key].as_f64().unwrap(),
+                    "{} seed {seed} {key}",
+                    path.display()
+                );
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked >= 5, "no shipped policy was checked");
+}
