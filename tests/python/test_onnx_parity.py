@@ -33,8 +33,10 @@ MEASURED: dict[str, float] = {}
 
 @pytest.fixture(scope="session")
 def glo():
-    """The release `glo`, rebuilt once per session so it is never stale."""
-    subprocess.run(["cargo", "build", "--release", "-p", "glo-cli", "--quiet"], cwd=ROOT, check=True)
+    """The release `glo`, rebuilt once per session so it is never stale. The same selection as
+    `cargo test --workspace --all-targets --release` (scripts/test.sh), so that cargo's feature
+    unification matches and nothing is recompiled after the Rust tests."""
+    subprocess.run(["cargo", "build", "--release", "--workspace", "--all-targets", "--quiet"], cwd=ROOT, check=True)
     assert GLO.exists()
     yield GLO
     if MEASURED:
