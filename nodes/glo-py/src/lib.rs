@@ -494,12 +494,18 @@ fn los_probability<'py>(
     elevation_deg: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let cfg = &scenario.model.scenario.channel;
-    let v: Vec<f64> = elevation_deg
-        .as_array()
-        .iter()
-        .map(|&e| channel::los_probability(cfg, e))
-        .collect();
-    Ok(PyArray1::from_vec(py, v))
+    Ok(map_array(py, &elevation_deg, |e| {
+        channel::los_probability(cfg, e)
+    }))
+}
+
+/// `f` applied to each element of a float array.
+fn map_array<'py>(
+    py: Python<'py>,
+    a: &PyReadonlyArray1<'py, f64>,
+    f: impl Fn(f64) -> f64,
+) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_vec(py, a.as_array().iter().map(|&x| f(x)).collect())
 }
 
 /// L^G2A in dB between every UAV and every ED (eq. 10), [U, V].
@@ -679,12 +685,7 @@ fn propulsion_power<'py>(
     speed_mps: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let cfg = &scenario.model.scenario.propulsion;
-    let v: Vec<f64> = speed_mps
-        .as_array()
-        .iter()
-        .map(|&s| propulsion::power(cfg, s))
-        .collect();
-    Ok(PyArray1::from_vec(py, v))
+    Ok(map_array(py, &speed_mps, |s| propulsion::power(cfg, s)))
 }
 
 #[pymodule]
