@@ -34,8 +34,12 @@ def test_out_of_range_action_names_the_component(env, component, col, bad):
 def test_negative_and_too_large_flat_actions(env):
     with pytest.raises(ValueError, match=r"flat action of UAV 0: index 3060 is out of range 0..3060"):
         env.step(np.array([[3060, 0], [0, 0]]))
-    with pytest.raises(ValueError, match=r"UAV 1"):
+    with pytest.raises(ValueError, match=r"action of UAV 1: flat index -1 is negative"):
         env.step(np.array([[0, -1], [0, 0]]))
+    a = np.zeros((2, 2, 4), dtype=np.int64)
+    a[0, 0, 1] = -2
+    with pytest.raises(ValueError, match=r"action of UAV 0: speed index -2 is negative"):
+        env.step(a)
 
 
 def test_refused_step_leaves_the_batch_untouched(env):

@@ -142,11 +142,10 @@ impl BatchEnv {
         let u = self.model.n_uavs();
         for (k, c) in actions.chunks_exact(4).enumerate() {
             let idx = |j: usize| -> Result<usize, ModelError> {
-                usize::try_from(c[j]).map_err(|_| ModelError::ActionOutOfRange {
+                usize::try_from(c[j]).map_err(|_| ModelError::NegativeAction {
                     uav: k % u,
                     component: crate::action::ACTION_COMPONENTS[j],
-                    value: usize::MAX,
-                    len: self.model.actions.nvec[j],
+                    value: c[j],
                 })
             };
             self.actions[k] = Action {
@@ -171,12 +170,11 @@ impl BatchEnv {
             });
         }
         let u = self.model.n_uavs();
-        let len = self.model.actions.flat_len();
         for (k, &a) in actions.iter().enumerate() {
-            let a = usize::try_from(a).map_err(|_| ModelError::FlatActionOutOfRange {
+            let a = usize::try_from(a).map_err(|_| ModelError::NegativeAction {
                 uav: k % u,
-                value: usize::MAX,
-                len,
+                component: "flat",
+                value: a,
             })?;
             self.actions[k] = self.model.actions.unflatten(k % u, a)?;
         }

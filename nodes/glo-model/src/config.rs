@@ -811,30 +811,10 @@ fn merge_checked(dst: &mut toml::Table, src: toml::Table, prefix: &str) -> Resul
                     format!("is a section, not a value (got {other})"),
                 ))
             }
-            (Some(slot), v) => *slot = coerce(slot, v),
+            (Some(slot), v) => *slot = v,
         }
     }
     Ok(())
-}
-
-/// Lets an integer stand for a float where the schema has a float (`altitude_m = 150`).
-fn coerce(slot: &toml::Value, v: toml::Value) -> toml::Value {
-    match (slot, &v) {
-        (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(*i as f64),
-        (toml::Value::Array(a), toml::Value::Array(b))
-            if a.first().is_some_and(|x| x.is_float()) =>
-        {
-            toml::Value::Array(
-                b.iter()
-                    .map(|x| match x {
-                        toml::Value::Integer(i) => toml::Value::Float(*i as f64),
-                        o => o.clone(),
-                    })
-                    .collect(),
-            )
-        }
-        _ => v,
-    }
 }
 
 /// Sets a dotted key in a table, refusing keys the schema lacks.
@@ -860,7 +840,7 @@ fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<
         }),
         Some(toml::Value::Table(_)) => Err(ConfigError::invalid(key, "is a section, not a value")),
         Some(slot) => {
-            *slot = coerce(slot, value);
+            *slot = value;
             Ok(())
         }
     }

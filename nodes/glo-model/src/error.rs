@@ -59,6 +59,12 @@ pub enum ModelError {
         value: usize,
         len: usize,
     },
+    #[error("action of UAV {uav}: {component} index {value} is negative")]
+    NegativeAction {
+        uav: usize,
+        component: &'static str,
+        value: i64,
+    },
     #[error("flat action of UAV {uav}: index {value} is out of range 0..{len}")]
     FlatActionOutOfRange {
         uav: usize,
