@@ -7,12 +7,14 @@ use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
-use glo_model::config::ABLATIONS;
 use glo_model::episode::{run_episode, TraceHeader, TraceStep};
 use glo_model::policy::builtin_agent;
-use glo_model::{AgentPolicy, BuiltinPolicy, Env, EpisodeSummary, Model, Scenario};
+use glo_model::{AgentPolicy, BuiltinPolicy, Env, EpisodeSummary, Model};
+use glo_nodes::config::{PolicyArg, ScenarioArgs};
 use glo_policy::{BackendChoice, OnnxPolicy};
 use serde::Deserialize;
+
+mod mission;
 use serde_json::json;
 
 #[derive(Parser)]
@@ -34,6 +36,9 @@ struct Cli {
 enum Command {
     /// Run whole episodes in process and print their summary.
     Episode(EpisodeArgs),
+    /// Fly one mission with the ROS 2 node suite over real DDS: sim, association and one
+    /// gateway per UAV as separate processes on loopback; prints the same summary as `episode`.
+    Mission(mission::MissionArgs),
     /// Print the full scenario (defaults, file and overrides merged) as TOML.
     Scenario(ScenarioArgs),
     /// Check or run an exported policy (NAME.onnx beside its model card NAME.json).
@@ -79,56 +84,6 @@ struct PolicyRunArgs {
     batch: usize,
 }
 
-/// What flies the UAVs: a built-in policy or an exported one.
-#[derive(Clone, Debug)]
-enum PolicyArg {
-    Builtin(BuiltinPolicy),
-    Onnx(PathBuf),
-}
-
-impl std::str::FromStr for PolicyArg {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        if let Ok(b) = s.parse::<BuiltinPolicy>() {
-            return Ok(PolicyArg::Builtin(b));
-        }
-        let p = Path::new(s);
-        match p.extension().and_then(|e| e.to_str()) {
-            Some("onnx") => Ok(PolicyArg::Onnx(p.to_path_buf())),
-            Some("json") => Err(format!(
-                "`{s}` is a model card: pass its ONNX file, {}",
-                p.with_extension("onnx").display()
-            )),
-            _ => Err(format!(
-                "unknown policy `{s}` (random, heuristic, or PATH.onnx of an exported policy)"
-            )),
-        }
-    }
-}
-
-#[derive(Args)]
-struct ScenarioArgs {
-    /// Scenario TOML file; keys it leaves out keep their defaults (see `glo scenario`).
-    #[arg(long, value_name = "FILE")]
-    scenario: Option<PathBuf>,
-    /// Number of UAVs U (uav.count).
-    #[arg(long, value_name = "U")]
-    uavs: Option<usize>,
-    /// Number of EDs V (ed.count).
-    #[arg(long, value_name = "V")]
-    eds: Option<usize>,
-    /// Scenario seed: ED placement and every random stream of the episodes.
-    #[arg(long, value_name = "S")]
-    seed: Option<u64>,
-    /// Override any scenario key, e.g. `--set lora.interference=same_gateway`; repeatable.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    sets: Vec<String>,
-    /// Ablation preset (Sec. VII-D): fixed-sf, fixed-tp, static, all-fixed,
-    /// random-association, fixed-association; repeatable.
-    #[arg(long, value_name = "NAME")]
-    ablation: Vec<String>,
-}
-
 #[derive(Args)]
 struct EpisodeArgs {
     #[command(flatten)]
@@ -157,75 +112,6 @@ struct EpisodeArgs {
     json: bool,
 }
 
-/// The training scenario recorded in a policy's model card.
-fn card_scenario(onnx: &Path) -> Result<Scenario> {
-    fn to_toml(v: &serde_json::Value) -> Option<toml::Value> {
-        Some(match v {
-            serde_json::Value::Bool(b) => toml::Value::Boolean(*b),
-            serde_json::Value::Number(n) => match n.as_i64() {
-                Some(i) => toml::Value::Integer(i),
-                None => toml::Value::Float(n.as_f64()?),
-            },
-            serde_json::Value::String(s) => toml::Value::String(s.clone()),
-            serde_json::Value::Array(a) => {
-                toml::Value::Array(a.iter().map(to_toml).collect::<Option<_>>()?)
-            }
-            serde_json::Value::Object(o) => toml::Value::Table(
-                o.iter()
-                    .map(|(k, v)| Some((k.clone(), to_toml(v)?)))
-                    .collect::<Option<_>>()?,
-            ),
-            serde_json::Value::Null => return None,
-        })
-    }
-    let path = glo_policy::card_path(onnx);
-    let card = glo_policy::ModelCard::read(&path)?;
-    let origin = format!("the training scenario of {}", path.display());
-    let table = to_toml(&card.scenario).with_context(|| format!("{origin} has a null value"))?;
-    Ok(Scenario::from_toml_str(&toml::to_string(&table)?, &origin)?)
-}
-
-impl ScenarioArgs {
-    /// Merges defaults, the file, the flags, the ablations and the overrides, in that order.
-    fn load(&self) -> Result<Scenario> {
-        self.load_over(Scenario::default())
-    }
-
-    /// As `load`, with `base` in place of the defaults when no --scenario file is given.
-    fn load_over(&self, base: Scenario) -> Result<Scenario> {
-        let mut sc = match &self.scenario {
-            Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("reading scenario file {}", path.display()))?;
-                Scenario::from_toml_str(&text, &path.display().to_string())?
-            }
-            None => base,
-        };
-        let mut sets = Vec::new();
-        if let Some(u) = self.uavs {
-            sets.push(format!("uav.count={u}"));
-        }
-        if let Some(v) = self.eds {
-            sets.push(format!("ed.count={v}"));
-        }
-        if let Some(s) = self.seed {
-            sets.push(format!("seed={s}"));
-        }
-        for name in &self.ablation {
-            let Some((_, keys)) = ABLATIONS.iter().find(|(n, _)| n == name) else {
-                let names: Vec<_> = ABLATIONS.iter().map(|(n, _)| *n).collect();
-                bail!("unknown ablation `{name}` (one of {})", names.join(", "));
-            };
-            sets.extend(keys.iter().map(|k| k.to_string()));
-        }
-        sets.extend(self.sets.iter().cloned());
-        if !sets.is_empty() {
-            sc = sc.with_overrides(&sets)?;
-        }
-        Ok(sc)
-    }
-}
-
 fn main() -> Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -236,6 +122,7 @@ fn main() -> Result<()> {
         .init();
     match Cli::parse().command {
         Command::Episode(args) => episode(args),
+        Command::Mission(args) => mission::mission(args),
         Command::Scenario(args) => {
             print!("{}", args.load()?.to_toml_string());
             Ok(())
@@ -357,12 +244,7 @@ fn policy_run(args: PolicyRunArgs) -> Result<()> {
 }
 
 fn episode(args: EpisodeArgs) -> Result<()> {
-    let sc = match &args.policy {
-        PolicyArg::Onnx(path) if args.scenario.scenario.is_none() => {
-            args.scenario.load_over(card_scenario(path)?)?
-        }
-        _ => args.scenario.load()?,
-    };
+    let sc = args.scenario.load_for(&args.policy)?;
     let model = Arc::new(Model::new(sc)?);
     let n = model.n_uavs();
     tracing::info!(
@@ -432,21 +314,38 @@ fn episode(args: EpisodeArgs) -> Result<()> {
     }
     let mean = mean_summary(&summaries);
     if args.json {
-        let mut v = serde_json::to_value(&mean)?;
-        let o = v.as_object_mut().expect("a summary is an object");
-        o.insert("policy".into(), json!(policy));
-        o.insert("uavs".into(), json!(n));
-        o.insert("eds".into(), json!(model.n_eds()));
-        o.insert("seed".into(), json!(model.scenario.seed));
-        o.insert("episodes".into(), json!(summaries.len()));
-        if summaries.len() > 1 {
-            o.insert("per_episode".into(), serde_json::to_value(&summaries)?);
-        }
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        let extra = (summaries.len() > 1)
+            .then(|| serde_json::to_value(&summaries))
+            .transpose()?;
+        println!(
+            "{}",
+            summary_json(&mean, &policy, &model, summaries.len(), extra)?
+        );
     } else {
         print_table(&policy, &model, summaries.len(), &mean);
     }
     Ok(())
+}
+
+/// The summary JSON of `glo episode --json` and `glo mission --json`.
+pub(crate) fn summary_json(
+    mean: &EpisodeSummary,
+    policy: &str,
+    model: &Model,
+    episodes: usize,
+    per_episode: Option<serde_json::Value>,
+) -> Result<String> {
+    let mut v = serde_json::to_value(mean)?;
+    let o = v.as_object_mut().expect("a summary is an object");
+    o.insert("policy".into(), json!(policy));
+    o.insert("uavs".into(), json!(model.n_uavs()));
+    o.insert("eds".into(), json!(model.n_eds()));
+    o.insert("seed".into(), json!(model.scenario.seed));
+    o.insert("episodes".into(), json!(episodes));
+    if let Some(p) = per_episode {
+        o.insert("per_episode".into(), p);
+    }
+    Ok(serde_json::to_string_pretty(&v)?)
 }
 
 /// The mean of several episodes' summaries (counts are means too).
@@ -471,7 +370,7 @@ fn mean_summary(s: &[EpisodeSummary]) -> EpisodeSummary {
     }
 }
 
-fn print_table(policy: &str, model: &Model, episodes: usize, s: &EpisodeSummary) {
+pub(crate) fn print_table(policy: &str, model: &Model, episodes: usize, s: &EpisodeSummary) {
     let per_uav: Vec<String> = s
         .associated_mean_per_uav
         .iter()

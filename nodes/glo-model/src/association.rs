@@ -4,8 +4,10 @@ use nalgebra::Vector2;
 use rand::Rng;
 
 use crate::channel::GainMatrix;
-use crate::config::{AssociationCfg, DistanceKind};
+use crate::config::{AssociationCfg, AssociationScheme, DistanceKind, Scenario};
 use crate::error::ModelError;
+use crate::rng::{self, Purpose};
+use rand_chacha::ChaCha8Rng;
 
 /// Marks an ED that no UAV serves.
 pub const UNASSOCIATED: i32 = -1;
@@ -92,4 +94,71 @@ pub fn random<R: Rng>(
             u as i32
         };
     }
+}
+
+/// The scenario's association scheme, run once per step: Algorithm 1 (gain), or the random and
+/// fixed ablations. The environment and the association node both step one of these, so they
+/// draw the same random stream (scenario seed, environment, episode) in the same order.
+#[derive(Debug, Clone)]
+pub struct Associator {
+    cfg: AssociationCfg,
+    altitude_m: f64,
+    seed: u64,
+    env_index: u64,
+    rng: ChaCha8Rng,
+    load: Vec<usize>,
+}
+
+impl Associator {
+    /// The associator of environment `env_index` of a scenario, at its episode 0.
+    pub fn new(sc: &Scenario, env_index: u64) -> Self {
+        Associator {
+            cfg: sc.association.clone(),
+            altitude_m: sc.uav.altitude_m,
+            seed: sc.seed,
+            env_index,
+            rng: rng::stream(sc.seed, Purpose::Association, env_index, 0, 0),
+            load: vec![0; sc.uav.count],
+        }
+    }
+
+    /// Restarts the random stream for episode `episode`.
+    pub fn reset(&mut self, episode: u64) {
+        self.rng = rng::stream(self.seed, Purpose::Association, self.env_index, episode, 0);
+    }
+
+    /// Writes A[t] into `out` (the UAV of each ED, -1 for none) for UAVs at `uavs`: the fixed
+    /// scheme computes Algorithm 1 at t = 0 and leaves `out` as it is afterwards. Refuses a gain
+    /// that is not finite and positive.
+    pub fn assign(
+        &mut self,
+        t: usize,
+        gains: &GainMatrix,
+        uavs: &[Vector2<f64>],
+        eds: &[Vector2<f64>],
+        out: &mut [i32],
+    ) -> Result<(), ModelError> {
+        let h = self.altitude_m;
+        match self.cfg.scheme {
+            AssociationScheme::Fixed if t > 0 => Ok(()),
+            AssociationScheme::Gain | AssociationScheme::Fixed => {
+                gain_based(&self.cfg, h, gains, uavs, eds, &mut self.load, out)
+            }
+            AssociationScheme::Random => {
+                random(&self.cfg, h, uavs, eds, &mut self.rng, &mut self.load, out);
+                Ok(())
+            }
+        }
+    }
+}
+
+/// The number of EDs each of `n_uavs` UAVs serves under an assignment.
+pub fn loads(uav_of_ed: &[i32], n_uavs: usize) -> Vec<u32> {
+    let mut l = vec![0u32; n_uavs];
+    for &a in uav_of_ed {
+        if a >= 0 && (a as usize) < n_uavs {
+            l[a as usize] += 1;
+        }
+    }
+    l
 }

@@ -14,7 +14,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::action::{Action, ActionSpace};
-use crate::association::{self, UNASSOCIATED};
+use crate::association::{Associator, UNASSOCIATED};
 use crate::channel::GainMatrix;
 use crate::config::{AssociationScheme, EeObjective, Scenario};
 use crate::energy;
@@ -168,6 +168,31 @@ impl Model {
             self.fixed_tp_idx
         } else {
             tp_idx
+        }
+    }
+
+    /// The return-to-home failsafe's move (direction, speed indices) for UAV `u` at `pos` and
+    /// step `t`: once the remaining steps only just suffice to reach its end point near the CS
+    /// (plus `return_margin_steps`), and at every later step (`latched` is set), the best
+    /// one-step move towards it; `None` while the policy flies or the failsafe is off.
+    pub fn return_to_home_move(
+        &self,
+        u: usize,
+        pos: &Vector2<f64>,
+        t: usize,
+        latched: &mut bool,
+    ) -> Option<(usize, usize)> {
+        let mob = &self.scenario.mobility;
+        if !mob.return_to_home {
+            return None;
+        }
+        let left = self.steps().saturating_sub(t);
+        let need = self.mobility.steps_to(pos, &self.home[u]);
+        if *latched || left <= need.saturating_add(mob.return_margin_steps) {
+            *latched = true;
+            Some(self.mobility.best_move(pos, &self.home[u]))
+        } else {
+            None
         }
     }
 
@@ -335,8 +360,7 @@ pub struct Env {
     gains: GainMatrix,
     assoc: Vec<i32>,
     assoc_used: Vec<i32>,
-    load: Vec<usize>,
-    assoc_rng: ChaCha8Rng,
+    associator: Associator,
     noise_rngs: Vec<ChaCha8Rng>,
     last: StepMetrics,
     acc: SummaryAcc,
@@ -356,8 +380,7 @@ impl Env {
             gains: GainMatrix::new(u, v),
             assoc: vec![UNASSOCIATED; v],
             assoc_used: vec![UNASSOCIATED; v],
-            load: vec![0; u],
-            assoc_rng: rng::stream(seed, Purpose::Association, env_index, 0, 0),
+            associator: Associator::new(&model.scenario, env_index),
             noise_rngs: (0..u)
                 .map(|k| rng::stream(seed, Purpose::ObservationNoise, env_index, 0, k as u64))
                 .collect(),
@@ -383,7 +406,7 @@ impl Env {
         self.pos.copy_from_slice(&m.starts);
         let hover = m.mobility.power_w[0];
         self.p_prop.iter_mut().for_each(|p| *p = hover);
-        self.assoc_rng = rng::stream(seed, Purpose::Association, self.env_index, episode, 0);
+        self.associator.reset(episode);
         for (k, r) in self.noise_rngs.iter_mut().enumerate() {
             *r = rng::stream(
                 seed,
@@ -403,32 +426,9 @@ impl Env {
         let m = &*self.model;
         let h = m.scenario.uav.altitude_m;
         self.gains.fill(&m.scenario.channel, h, &self.pos, &m.eds);
-        let cfg = &m.scenario.association;
-        match cfg.scheme {
-            // Fixed: Algorithm 1 once at t = 0, kept afterwards.
-            AssociationScheme::Fixed if self.t > 0 => {}
-            AssociationScheme::Gain | AssociationScheme::Fixed => {
-                association::gain_based(
-                    cfg,
-                    h,
-                    &self.gains,
-                    &self.pos,
-                    &m.eds,
-                    &mut self.load,
-                    &mut self.assoc,
-                )
-                .expect("the model's own gains are finite and positive");
-            }
-            AssociationScheme::Random => association::random(
-                cfg,
-                h,
-                &self.pos,
-                &m.eds,
-                &mut self.assoc_rng,
-                &mut self.load,
-                &mut self.assoc,
-            ),
-        }
+        self.associator
+            .assign(self.t, &self.gains, &self.pos, &m.eds, &mut self.assoc)
+            .expect("the model's own gains are finite and positive");
     }
 
     /// Steps the episode with one action per UAV; returns what the step produced.
@@ -458,18 +458,12 @@ impl Env {
             last.tp_idx[u] = m.effective_tp(a.tp);
         }
         // Return-to-home failsafe: replace the move once the remaining steps only just suffice.
-        if m.scenario.mobility.return_to_home {
-            let left = m.steps() - self.t;
-            for u in 0..n {
-                let need = m.mobility.steps_to(&self.pos[u], &m.home[u]);
-                if last.returning[u]
-                    || left <= need.saturating_add(m.scenario.mobility.return_margin_steps)
-                {
-                    last.returning[u] = true;
-                    let (d, s) = m.mobility.best_move(&self.pos[u], &m.home[u]);
-                    last.direction_idx[u] = d;
-                    last.speed_idx[u] = s;
-                }
+        for u in 0..n {
+            if let Some((d, s)) =
+                m.return_to_home_move(u, &self.pos[u], self.t, &mut last.returning[u])
+            {
+                last.direction_idx[u] = d;
+                last.speed_idx[u] = s;
             }
         }
         // 1. Links of step t (eqs. 18-22).
@@ -531,6 +525,32 @@ impl Env {
         // 4. G[t+1], A[t+1].
         self.update_channel();
         Ok(&self.last)
+    }
+
+    /// Replaces A[t] with an assignment decided elsewhere (the association node's broadcast):
+    /// `uav_of_ed[v]` is ED v's UAV or -1. Refuses a wrong length or a UAV index out of range.
+    pub fn override_association(&mut self, uav_of_ed: &[i32]) -> Result<(), ModelError> {
+        let (u, v) = (self.model.n_uavs(), self.model.n_eds());
+        if uav_of_ed.len() != v {
+            return Err(ModelError::Shape {
+                what: "association (one UAV index per ED)",
+                expected: v,
+                got: uav_of_ed.len(),
+            });
+        }
+        if let Some((ed, &a)) = uav_of_ed
+            .iter()
+            .enumerate()
+            .find(|&(_, &a)| a < UNASSOCIATED || a >= u as i32)
+        {
+            return Err(ModelError::BadAssociation {
+                ed,
+                uav: i64::from(a),
+                n_uavs: u,
+            });
+        }
+        self.assoc.copy_from_slice(uav_of_ed);
+        Ok(())
     }
 
     /// Writes every UAV's observation o_u[t], U x obs_dim, into `out`.

@@ -133,6 +133,20 @@ impl Mobility {
 }
 
 impl Mobility {
+    /// The setpoint of move (direction index `d`, speed index `s`) from `pos`: eq. 2 at the
+    /// P_max-clamped speed (hovering for static UAVs), clipped to the area (eqs. 4-5), before
+    /// the safety distance to other UAVs is enforced. `best_move` of this point gives the move
+    /// back (what the sim node flies for a gateway's setpoint).
+    pub fn setpoint(&self, pos: &Vector2<f64>, d: usize, s: usize) -> Vector2<f64> {
+        let s = if self.static_uavs {
+            0
+        } else {
+            self.clamp_speed(s)
+        };
+        let h = heading(pos, &self.cs, self.directions_rad[d]);
+        clip_to_area(advance(pos, h, self.speeds_mps[s], self.dt_s), self.area)
+    }
+
     /// The direction and speed indices whose move (eqs. 1-2, clipped to the area) ends closest
     /// to `target`; hovering when no move gets closer (ties: the slower move).
     pub fn best_move(&self, pos: &Vector2<f64>, target: &Vector2<f64>) -> (usize, usize) {

@@ -1,0 +1,9 @@
+# The LoRa configuration a gateway commands for all of its EDs at step `step` (note 3):
+# one spreading factor and one transmit power, from the scenario's action tables.
+# Published by gateway_node on /uavN/lora_config.
+std_msgs/Header header
+uint32 step
+# Spreading factor, 7..12 (Table III).
+uint8 spreading_factor
+# ED transmit power in dBm, one of the scenario's lora.tp_dbm values.
+float64 tx_power_dbm

@@ -1,0 +1,23 @@
+# What step `step` produced (eqs. 18-22 and 28-29), published by sim_node on /metrics once the
+# step has been flown. Per-UAV arrays are in UAV index order.
+std_msgs/Header header
+uint32 step
+# sum_u lambda_u zeta_u[t], bit/J (one term of eq. 22).
+float64 ee_sys_bit_per_j
+# Total decoded rate over total ED power, bit/J (note 15).
+float64 ee_global_bit_per_j
+# r[t] (eq. 29).
+float64 team_reward
+# zeta_u, bit/J (eq. 21).
+float64[] zeta_bit_per_j
+# Sum of decoded rates of u's EDs, bit/s.
+float64[] rate_bps
+# Total transmit power of u's associated EDs, W.
+float64[] ed_tx_power_w
+# Number of EDs associated with u, and how many of their links decode (constraint 26g).
+uint32[] associated
+uint32[] decoded
+# R_u (eq. 28).
+float64[] reward
+# Whether this was the mission's last step (t + 1 = T).
+bool done

@@ -1,0 +1,192 @@
+//! `glo mission`: one mission flown by the node suite over DDS (the README's main job).
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use glo_model::{EpisodeSummary, Model};
+use glo_nodes::config::{ConfigFile, GatewayFile, PolicyArg, ScenarioArgs, SuiteFile};
+use glo_nodes::launch::{self, SuiteSpec};
+use glo_policy::BackendChoice;
+
+/// The policy `glo mission` flies when none is given.
+pub const SHIPPED_POLICY: &str = "policies/glo_mappo_u2_v50.onnx";
+
+#[derive(Args)]
+pub struct MissionArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Policy every gateway flies: `heuristic`, `random` or PATH.onnx (default: the shipped
+    /// policy). With PATH.onnx and no --scenario, the scenario starts from the card's training
+    /// scenario, as in `glo episode`.
+    #[arg(long, value_name = "random|heuristic|PATH.onnx")]
+    policy: Option<PolicyArg>,
+    /// ONNX backend of the gateways: auto, ort, tract.
+    #[arg(long, default_value = "auto")]
+    onnx_backend: BackendChoice,
+    /// Print one JSON object (the fields of `glo episode --json`) instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Pace steps at dt (200 s for the paper's mission) instead of lock step; not reproducible.
+    #[arg(long)]
+    realtime: bool,
+    /// DDS domain id; default ROS_DOMAIN_ID, else 0.
+    #[arg(long, value_name = "ID")]
+    domain_id: Option<u16>,
+    /// Topic namespace of the suite.
+    #[arg(long, value_name = "NS", default_value = "/")]
+    namespace: String,
+    /// Use every network interface for DDS instead of loopback only (to watch the mission from
+    /// another machine).
+    #[arg(long)]
+    network: bool,
+    /// Lock step: seconds to wait for one step's answers before failing.
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    step_timeout_s: f64,
+    /// Seconds the whole mission may take before the suite is stopped.
+    #[arg(long, value_name = "S", default_value_t = 900.0)]
+    timeout_s: f64,
+    /// Keep the run directory (config, scenario, one log per node) here; by default a
+    /// temporary one, removed after a successful mission.
+    #[arg(long, value_name = "DIR")]
+    log_dir: Option<PathBuf>,
+    /// Write each step's latency (gains out -> last answer in), microseconds, as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    latency_out: Option<PathBuf>,
+    /// Suite description (default: the shipped launch_scripts/suite.toml).
+    #[arg(long, value_name = "FILE.toml")]
+    suite: Option<PathBuf>,
+    /// Where sim_node, association_node and gateway_node are (default: beside `glo`).
+    #[arg(long, value_name = "DIR")]
+    bin_dir: Option<PathBuf>,
+}
+
+/// The shipped policy: relative to the working directory, else to the workspace `glo` was built in.
+fn shipped_policy() -> PathBuf {
+    let here = PathBuf::from(SHIPPED_POLICY);
+    if here.is_file() {
+        return here;
+    }
+    std::env::current_exe()
+        .ok()
+        .and_then(|e| {
+            e.ancestors()
+                .map(|a| a.join(SHIPPED_POLICY))
+                .find(|p| p.is_file())
+        })
+        .unwrap_or(here)
+}
+
+fn absolute(p: &Path) -> Result<PathBuf> {
+    std::fs::canonicalize(p).with_context(|| format!("{} not found", p.display()))
+}
+
+pub fn mission(args: MissionArgs) -> Result<()> {
+    let policy = match args.policy.clone() {
+        Some(p) => p,
+        None => PolicyArg::Onnx(shipped_policy()),
+    };
+    let policy = match policy {
+        PolicyArg::Onnx(p) => PolicyArg::Onnx(absolute(&p)?),
+        b => b,
+    };
+    let sc = args.scenario.load_for(&policy)?;
+    let model = Model::new(sc.clone())?;
+    let policy_name = match &policy {
+        PolicyArg::Onnx(p) => glo_policy::ModelCard::read(&glo_policy::card_path(p))?.name,
+        b => b.builtin_name().unwrap_or_default().to_string(),
+    };
+    if !(args.step_timeout_s > 0.0 && args.timeout_s > 0.0) {
+        bail!("--step-timeout-s and --timeout-s must be > 0");
+    }
+    let (run_dir, temporary) = match &args.log_dir {
+        Some(d) => (d.clone(), false),
+        None => {
+            let nanos = SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos());
+            (
+                std::env::temp_dir().join(format!("glo-mission-{}-{nanos}", std::process::id())),
+                true,
+            )
+        }
+    };
+    std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
+    let scenario_path = run_dir.join("scenario.toml");
+    std::fs::write(&scenario_path, sc.to_toml_string())
+        .with_context(|| format!("writing {}", scenario_path.display()))?;
+    let domain_id = glo_nodes::dds::domain_id(args.domain_id)?;
+    let config = ConfigFile {
+        suite: SuiteFile {
+            scenario: Some(absolute(&scenario_path)?),
+            seed: None,
+            namespace: Some(args.namespace.clone()),
+            domain_id: Some(domain_id),
+            loopback: Some(!args.network),
+            realtime: Some(args.realtime),
+            step_timeout_s: Some(args.step_timeout_s),
+        },
+        gateway: GatewayFile {
+            policy: Some(policy.to_arg()),
+            onnx_backend: Some(args.onnx_backend.to_string()),
+        },
+    };
+    let config_path = run_dir.join("suite_config.toml");
+    std::fs::write(&config_path, toml::to_string(&config)?)
+        .with_context(|| format!("writing {}", config_path.display()))?;
+    let spec = match &args.suite {
+        Some(p) => SuiteSpec::parse(
+            &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+            &p.display().to_string(),
+        )?,
+        None => SuiteSpec::parse(launch::DEFAULT_SUITE, "launch_scripts/suite.toml")?,
+    };
+    let bin_dir = match &args.bin_dir {
+        Some(d) => d.clone(),
+        None => std::env::current_exe()?
+            .parent()
+            .context("the directory of glo")?
+            .to_path_buf(),
+    };
+    let mut main_args = Vec::new();
+    if let Some(p) = &args.latency_out {
+        main_args.push("--latency-out".to_string());
+        main_args.push(p.display().to_string());
+    }
+    let processes = launch::plan(&spec, &bin_dir, &config_path, model.n_uavs(), &main_args)?;
+    tracing::info!(
+        uavs = model.n_uavs(),
+        eds = model.n_eds(),
+        seed = model.scenario.seed,
+        policy = %policy_name,
+        domain_id,
+        processes = processes.len(),
+        run_dir = %run_dir.display(),
+        "starting the node suite"
+    );
+    let outcome = launch::run(
+        &processes,
+        &run_dir,
+        Duration::from_secs_f64(args.timeout_s),
+    )?;
+    let summary: EpisodeSummary =
+        serde_json::from_str(&outcome.main_stdout).with_context(|| {
+            format!(
+                "the sim node's summary does not parse: {:?}",
+                outcome.main_stdout
+            )
+        })?;
+    if temporary {
+        let _ = std::fs::remove_dir_all(&run_dir);
+    }
+    if args.json {
+        println!(
+            "{}",
+            crate::summary_json(&summary, &policy_name, &model, 1, None)?
+        );
+    } else {
+        crate::print_table(&policy_name, &model, 1, &summary);
+    }
+    Ok(())
+}

@@ -1,0 +1,284 @@
+//! `association_node`: on every gain update G[t] (with the UAV poses of the same step) it runs the
+//! scenario's association scheme (Algorithm 1 by default; `glo_model::association::Associator`)
+//! and broadcasts A[t] on `/association`, and each gateway's share of it (its EDs' positions and
+//! gains, what the gateway observes) on `/uavN/associated_eds`.
+
+use std::collections::BTreeMap;
+use std::pin::Pin;
+use std::sync::Arc;
+
+use anyhow::{anyhow, Result};
+use futures::{Stream, StreamExt};
+use glo_model::association::{loads, Associator, UNASSOCIATED};
+use glo_model::channel::GainMatrix as ModelGains;
+use glo_model::nalgebra::Vector2;
+use glo_model::Model;
+use glo_msgs::geometry_msgs::PoseStamped;
+use glo_msgs::glo_msgs::{AssociatedEds, Association, EdPositions, GainMatrix};
+use ros2_client::Node;
+
+use crate::topics::Topics;
+use crate::{dds, qos, wire};
+
+enum Incoming {
+    Eds(EdPositions),
+    Gains(GainMatrix),
+    Pose(usize, PoseStamped),
+    ReadError(String, String),
+}
+
+/// Why an input was refused.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum InputError {
+    #[error("ED positions: {got} EDs, the scenario has {expected}")]
+    EdCount { got: usize, expected: usize },
+    #[error("ED positions: ED {0} is not finite")]
+    EdNotFinite(usize),
+    #[error(
+        "gains of step {step}: shape {got_u} x {got_v} ({len} values), the scenario is {u} x {v}"
+    )]
+    GainShape {
+        step: u32,
+        got_u: u32,
+        got_v: u32,
+        len: usize,
+        u: usize,
+        v: usize,
+    },
+    #[error("pose of UAV {uav}: stamp is no step's sim time")]
+    PoseStamp { uav: usize },
+    #[error("pose of UAV {uav} at step {step} is not finite or not in frame `map`")]
+    PoseValue { uav: usize, step: u32 },
+    #[error("gains of step {step}: {source}")]
+    Model {
+        step: u32,
+        source: glo_model::ModelError,
+    },
+}
+
+/// The association node's state: ED positions, and per step the gains and the UAV poses.
+pub struct AssociationState {
+    model: Arc<Model>,
+    associator: Associator,
+    eds: Option<Vec<Vector2<f64>>>,
+    gains: BTreeMap<u32, Vec<f64>>,
+    poses: BTreeMap<u32, Vec<Option<Vector2<f64>>>>,
+    assoc: Vec<i32>,
+    last_done: Option<u32>,
+}
+
+/// One step's output.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Assigned {
+    pub association: Association,
+    pub cells: Vec<AssociatedEds>,
+}
+
+impl AssociationState {
+    /// A fresh state for the scenario's mission (environment 0, episode 0).
+    pub fn new(model: Arc<Model>) -> Self {
+        let v = model.n_eds();
+        AssociationState {
+            associator: Associator::new(&model.scenario, 0),
+            model,
+            eds: None,
+            gains: BTreeMap::new(),
+            poses: BTreeMap::new(),
+            assoc: vec![UNASSOCIATED; v],
+            last_done: None,
+        }
+    }
+
+    /// Files the ED positions.
+    pub fn on_eds(&mut self, m: &EdPositions) -> Result<(), InputError> {
+        let expected = self.model.n_eds();
+        if m.positions.len() != expected {
+            return Err(InputError::EdCount {
+                got: m.positions.len(),
+                expected,
+            });
+        }
+        if let Some(i) = m
+            .positions
+            .iter()
+            .position(|p| !(p.x.is_finite() && p.y.is_finite()))
+        {
+            return Err(InputError::EdNotFinite(i));
+        }
+        self.eds = Some(m.positions.iter().map(|p| Vector2::new(p.x, p.y)).collect());
+        Ok(())
+    }
+
+    /// Files a gain matrix.
+    pub fn on_gains(&mut self, m: GainMatrix) -> Result<(), InputError> {
+        let (u, v) = (self.model.n_uavs(), self.model.n_eds());
+        if m.n_uavs as usize != u || m.n_eds as usize != v || m.gain_db.len() != u * v {
+            return Err(InputError::GainShape {
+                step: m.step,
+                got_u: m.n_uavs,
+                got_v: m.n_eds,
+                len: m.gain_db.len(),
+                u,
+                v,
+            });
+        }
+        if self.last_done.is_none_or(|d| m.step > d) {
+            self.gains.insert(m.step, m.gain_db);
+        }
+        Ok(())
+    }
+
+    /// Files UAV `uav`'s pose.
+    pub fn on_pose(&mut self, uav: usize, m: &PoseStamped) -> Result<(), InputError> {
+        let dt = self.model.scenario.dt();
+        let step = wire::step_of(&m.header.stamp, dt).ok_or(InputError::PoseStamp { uav })?;
+        let p = wire::horizontal(m);
+        if !(p.x.is_finite() && p.y.is_finite() && wire::in_map_frame(&m.header)) {
+            return Err(InputError::PoseValue { uav, step });
+        }
+        if self.last_done.is_none_or(|d| step > d) {
+            let n = self.model.n_uavs();
+            self.poses.entry(step).or_insert_with(|| vec![None; n])[uav] = Some(p);
+        }
+        Ok(())
+    }
+
+    /// The assignment of the newest step whose gains and poses are all in, if any; older
+    /// pending steps are dropped (in lock step there is only ever one).
+    pub fn poll(&mut self) -> Option<Result<Assigned, InputError>> {
+        let eds = self.eds.as_ref()?;
+        let step = *self.gains.keys().rev().find(|s| {
+            self.poses
+                .get(s)
+                .is_some_and(|p| p.iter().all(Option::is_some))
+        })?;
+        let g = self.gains.remove(&step).expect("found above");
+        let uavs: Vec<Vector2<f64>> = self.poses[&step]
+            .iter()
+            .map(|p| p.expect("checked"))
+            .collect();
+        let (u, v) = (self.model.n_uavs(), self.model.n_eds());
+        let gains = ModelGains {
+            n_uavs: u,
+            n_eds: v,
+            db: g,
+        };
+        let eds = eds.clone();
+        self.gains.retain(|&s, _| s > step);
+        self.poses.retain(|&s, _| s > step);
+        self.last_done = Some(step);
+        if let Err(source) =
+            self.associator
+                .assign(step as usize, &gains, &uavs, &eds, &mut self.assoc)
+        {
+            return Some(Err(InputError::Model { step, source }));
+        }
+        let dt = self.model.scenario.dt();
+        let cells = (0..u)
+            .map(|k| {
+                let ids: Vec<u32> = (0..v)
+                    .filter(|&e| self.assoc[e] == k as i32)
+                    .map(|e| e as u32)
+                    .collect();
+                AssociatedEds {
+                    header: wire::header(step as usize, dt, wire::MAP_FRAME),
+                    step,
+                    uav: k as u32,
+                    positions: ids
+                        .iter()
+                        .map(|&e| wire::point(&eds[e as usize], 0.0))
+                        .collect(),
+                    gain_db: ids.iter().map(|&e| gains.get_db(k, e as usize)).collect(),
+                    ed_ids: ids,
+                }
+            })
+            .collect();
+        Some(Ok(Assigned {
+            association: Association {
+                header: wire::header(step as usize, dt, ""),
+                step,
+                load: loads(&self.assoc, u),
+                uav_of_ed: self.assoc.clone(),
+            },
+            cells,
+        }))
+    }
+}
+
+/// Runs the association node on `node` until SIGINT/SIGTERM.
+pub async fn run(model: Arc<Model>, topics: &Topics, node: &mut Node) -> Result<()> {
+    let n = model.n_uavs();
+    let eds_sub = dds::subscription::<EdPositions>(node, &topics.eds(), &qos::latched())?;
+    let gains_sub = dds::subscription::<GainMatrix>(node, &topics.gains(), &qos::step())?;
+    let pose_subs = (0..n)
+        .map(|u| dds::subscription::<PoseStamped>(node, &topics.pose(u), &qos::step()))
+        .collect::<Result<Vec<_>>>()?;
+    let assoc_pub = dds::publisher::<Association>(node, &topics.association(), &qos::step())?;
+    let cell_pubs = (0..n)
+        .map(|u| dds::publisher::<AssociatedEds>(node, &topics.associated_eds(u), &qos::step()))
+        .collect::<Result<Vec<_>>>()?;
+    let mut streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
+        Box::pin(eds_sub.async_stream().map(|r| match r {
+            Ok((m, _)) => Incoming::Eds(m),
+            Err(e) => Incoming::ReadError("eds".into(), format!("{e:?}")),
+        })),
+        Box::pin(gains_sub.async_stream().map(|r| match r {
+            Ok((m, _)) => Incoming::Gains(m),
+            Err(e) => Incoming::ReadError("gains".into(), format!("{e:?}")),
+        })),
+    ];
+    for (u, s) in pose_subs.iter().enumerate() {
+        streams.push(Box::pin(s.async_stream().map(move |r| match r {
+            Ok((m, _)) => Incoming::Pose(u, m),
+            Err(e) => Incoming::ReadError(format!("uav{u}/pose"), format!("{e:?}")),
+        })));
+    }
+    let mut incoming = futures::stream::select_all(streams);
+    let mut state = AssociationState::new(Arc::clone(&model));
+    let shutdown = dds::shutdown_signal();
+    tokio::pin!(shutdown);
+    tracing::info!(
+        uavs = n,
+        eds = model.n_eds(),
+        scheme = ?model.scenario.association.scheme,
+        "association node up"
+    );
+    loop {
+        let msg = tokio::select! {
+            m = incoming.next() => m.ok_or_else(|| anyhow!("subscriptions closed"))?,
+            _ = &mut shutdown => break,
+        };
+        let r = match msg {
+            Incoming::Eds(m) => state.on_eds(&m),
+            Incoming::Gains(m) => state.on_gains(m),
+            Incoming::Pose(u, m) => state.on_pose(u, &m),
+            Incoming::ReadError(topic, e) => {
+                tracing::warn!(topic, error = %e, "dropped a sample that does not decode");
+                Ok(())
+            }
+        };
+        if let Err(e) = r {
+            tracing::error!(error = %e, "refused an input");
+        }
+        while let Some(out) = state.poll() {
+            match out {
+                Ok(a) => {
+                    for (u, c) in a.cells.into_iter().enumerate() {
+                        cell_pubs[u]
+                            .async_publish(c)
+                            .await
+                            .map_err(|e| anyhow!("publishing uav{u}'s associated EDs: {e:?}"))?;
+                    }
+                    tracing::debug!(step = a.association.step, load = ?a.association.load, "assigned");
+                    assoc_pub
+                        .async_publish(a.association)
+                        .await
+                        .map_err(|e| anyhow!("publishing the association: {e:?}"))?;
+                }
+                Err(e) => tracing::error!(error = %e, "no association for this step"),
+            }
+        }
+    }
+    tracing::info!("association node stopped");
+    Ok(())
+}

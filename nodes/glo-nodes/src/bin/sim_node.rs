@@ -1,0 +1,82 @@
+//! `sim_node`: the ground truth of a GLo mission (see `glo_nodes::sim`).
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use glo_model::Model;
+use glo_nodes::config::NodeArgs;
+use glo_nodes::sim::{self, SimOptions};
+use glo_nodes::topics::Topics;
+use glo_nodes::{dds, logging};
+
+#[derive(Parser)]
+#[command(
+    name = "sim_node",
+    version,
+    about = "GLo sim node: owns the ground truth of a mission (ED layout, UAV kinematics, \
+             channel, metrics) and publishes it over DDS as ROS 2 topics",
+    long_about = "GLo sim node: owns the ground truth of a mission.\n\n\
+        Publishes /eds once, and every step /clock, /uavN/pose, /uavN/status and /gains; flies \
+        each UAV towards its /uavN/setpoint under the model's constraints with the SF and TP of \
+        /uavN/lora_config and the assignment of /association; publishes /metrics. By default it \
+        runs in lock step (a step completes when the association and every gateway have \
+        answered, so runs are exactly reproducible); --realtime paces steps at dt.\n\n\
+        At the end it prints the mission summary as JSON on stdout (the same fields as \
+        `glo episode --json`). Logs go to stderr (RUST_LOG)."
+)]
+struct Cli {
+    #[command(flatten)]
+    node: NodeArgs,
+    /// Pace steps at dt (real time) with the latest answers instead of lock step.
+    #[arg(long)]
+    realtime: bool,
+    /// Lock step: seconds to wait for one step's answers before failing.
+    #[arg(long, value_name = "S")]
+    step_timeout_s: Option<f64>,
+    /// Seconds to stay up after the last step, so that readers get the final samples.
+    #[arg(long, value_name = "S", default_value_t = 0.5)]
+    linger_s: f64,
+    /// Write each step's latency (gains out -> last answer in), microseconds, as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    latency_out: Option<PathBuf>,
+    /// Also write the summary JSON to this file.
+    #[arg(long, value_name = "FILE.json")]
+    summary_out: Option<PathBuf>,
+}
+
+fn main() -> Result<()> {
+    logging::init();
+    let cli = Cli::parse();
+    let r = cli.node.resolve()?;
+    let model = Arc::new(Model::new(r.scenario.load()?)?);
+    let timeout = cli
+        .step_timeout_s
+        .or(r.file.suite.step_timeout_s)
+        .unwrap_or(30.0);
+    if !(timeout.is_finite() && timeout > 0.0 && cli.linger_s.is_finite() && cli.linger_s >= 0.0) {
+        bail!("--step-timeout-s must be > 0 and --linger-s >= 0");
+    }
+    let opts = SimOptions {
+        realtime: cli.realtime || r.file.suite.realtime.unwrap_or(false),
+        step_timeout: Duration::from_secs_f64(timeout),
+        linger: Duration::from_secs_f64(cli.linger_s),
+        latency_out: cli.latency_out,
+    };
+    let topics = Topics::new(&r.namespace)?;
+    let report = dds::run_node(
+        r.domain_id,
+        r.loopback,
+        &topics.namespace,
+        "sim",
+        async |node| sim::run(model, &topics, node, &opts).await,
+    )?;
+    let json = serde_json::to_string_pretty(&report)?;
+    if let Some(p) = &cli.summary_out {
+        std::fs::write(p, &json).with_context(|| format!("writing {}", p.display()))?;
+    }
+    println!("{json}");
+    Ok(())
+}

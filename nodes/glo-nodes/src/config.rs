@@ -1,0 +1,314 @@
+//! Parameters of the nodes and of `glo mission`: the scenario (file, flags, overrides, or a
+//! policy's training scenario) and the suite settings, from flags over a config file.
+//!
+//! Config file (TOML, every key optional; relative paths are relative to the file):
+//!
+//! ```toml
+//! [suite]
+//! scenario = "scenario.toml"   # scenario file (see `glo scenario`)
+//! seed = 7                     # overrides the scenario's seed
+//! namespace = "/"              # topic namespace: /uavN/pose, /gains, ...
+//! domain_id = 0                # else ROS_DOMAIN_ID, else 0
+//! loopback = false             # DDS on the loopback interface only
+//! realtime = false             # sim_node: pace steps at dt instead of lock step
+//! step_timeout_s = 30.0        # sim_node: how long lock step waits for a step's answers
+//! [gateway]
+//! policy = "policies/glo_mappo_u2_v50.onnx"   # or heuristic, random
+//! onnx_backend = "auto"        # auto, ort, tract
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use glo_model::config::ABLATIONS;
+use glo_model::{BuiltinPolicy, Scenario};
+use glo_policy::BackendChoice;
+use serde::{Deserialize, Serialize};
+
+/// What flies the UAVs: a built-in policy or an exported one.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PolicyArg {
+    Builtin(BuiltinPolicy),
+    Onnx(PathBuf),
+}
+
+impl PolicyArg {
+    /// The name summaries report: `random`, `heuristic` or the card's policy name.
+    pub fn builtin_name(&self) -> Option<&'static str> {
+        match self {
+            PolicyArg::Builtin(BuiltinPolicy::Random) => Some("random"),
+            PolicyArg::Builtin(BuiltinPolicy::Heuristic) => Some("heuristic"),
+            PolicyArg::Onnx(_) => None,
+        }
+    }
+    /// The argument form (`heuristic`, or the ONNX path).
+    pub fn to_arg(&self) -> String {
+        match self {
+            PolicyArg::Onnx(p) => p.display().to_string(),
+            b => b.builtin_name().unwrap_or_default().to_string(),
+        }
+    }
+}
+
+impl std::str::FromStr for PolicyArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if let Ok(b) = s.parse::<BuiltinPolicy>() {
+            return Ok(PolicyArg::Builtin(b));
+        }
+        let p = Path::new(s);
+        match p.extension().and_then(|e| e.to_str()) {
+            Some("onnx") => Ok(PolicyArg::Onnx(p.to_path_buf())),
+            Some("json") => Err(format!(
+                "`{s}` is a model card: pass its ONNX file, {}",
+                p.with_extension("onnx").display()
+            )),
+            _ => Err(format!(
+                "unknown policy `{s}` (random, heuristic, or PATH.onnx of an exported policy)"
+            )),
+        }
+    }
+}
+
+/// The scenario flags shared by `glo episode`, `glo mission` and the nodes.
+#[derive(Args, Debug, Clone, Default)]
+pub struct ScenarioArgs {
+    /// Scenario TOML file; keys it leaves out keep their defaults (see `glo scenario`).
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
+    /// Number of UAVs U (uav.count).
+    #[arg(long, value_name = "U")]
+    pub uavs: Option<usize>,
+    /// Number of EDs V (ed.count).
+    #[arg(long, value_name = "V")]
+    pub eds: Option<usize>,
+    /// Scenario seed: ED placement and every random stream of the episodes.
+    #[arg(long, value_name = "S")]
+    pub seed: Option<u64>,
+    /// Override any scenario key, e.g. `--set lora.interference=same_gateway`; repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Ablation preset (Sec. VII-D): fixed-sf, fixed-tp, static, all-fixed,
+    /// random-association, fixed-association; repeatable.
+    #[arg(long, value_name = "NAME")]
+    pub ablation: Vec<String>,
+}
+
+/// The training scenario recorded in a policy's model card.
+pub fn card_scenario(onnx: &Path) -> Result<Scenario> {
+    fn to_toml(v: &serde_json::Value) -> Option<toml::Value> {
+        Some(match v {
+            serde_json::Value::Bool(b) => toml::Value::Boolean(*b),
+            serde_json::Value::Number(n) => match n.as_i64() {
+                Some(i) => toml::Value::Integer(i),
+                None => toml::Value::Float(n.as_f64()?),
+            },
+            serde_json::Value::String(s) => toml::Value::String(s.clone()),
+            serde_json::Value::Array(a) => {
+                toml::Value::Array(a.iter().map(to_toml).collect::<Option<_>>()?)
+            }
+            serde_json::Value::Object(o) => toml::Value::Table(
+                o.iter()
+                    .map(|(k, v)| Some((k.clone(), to_toml(v)?)))
+                    .collect::<Option<_>>()?,
+            ),
+            serde_json::Value::Null => return None,
+        })
+    }
+    let path = glo_policy::card_path(onnx);
+    let card = glo_policy::ModelCard::read(&path)?;
+    let origin = format!("the training scenario of {}", path.display());
+    let table = to_toml(&card.scenario).with_context(|| format!("{origin} has a null value"))?;
+    Ok(Scenario::from_toml_str(&toml::to_string(&table)?, &origin)?)
+}
+
+impl ScenarioArgs {
+    /// Merges defaults, the file, the flags, the ablations and the overrides, in that order.
+    pub fn load(&self) -> Result<Scenario> {
+        self.load_over(Scenario::default())
+    }
+
+    /// As `load`, with `base` in place of the defaults when no --scenario file is given.
+    pub fn load_over(&self, base: Scenario) -> Result<Scenario> {
+        let mut sc = match &self.scenario {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("reading scenario file {}", path.display()))?;
+                Scenario::from_toml_str(&text, &path.display().to_string())?
+            }
+            None => base,
+        };
+        let mut sets = Vec::new();
+        if let Some(u) = self.uavs {
+            sets.push(format!("uav.count={u}"));
+        }
+        if let Some(v) = self.eds {
+            sets.push(format!("ed.count={v}"));
+        }
+        if let Some(s) = self.seed {
+            sets.push(format!("seed={s}"));
+        }
+        for name in &self.ablation {
+            let Some((_, keys)) = ABLATIONS.iter().find(|(n, _)| n == name) else {
+                let names: Vec<_> = ABLATIONS.iter().map(|(n, _)| *n).collect();
+                bail!("unknown ablation `{name}` (one of {})", names.join(", "));
+            };
+            sets.extend(keys.iter().map(|k| k.to_string()));
+        }
+        sets.extend(self.sets.iter().cloned());
+        if !sets.is_empty() {
+            sc = sc.with_overrides(&sets)?;
+        }
+        Ok(sc)
+    }
+
+    /// The scenario a policy flies: with an ONNX policy and no --scenario file, the card's
+    /// training scenario under the flags; otherwise `load`.
+    pub fn load_for(&self, policy: &PolicyArg) -> Result<Scenario> {
+        match policy {
+            PolicyArg::Onnx(path) if self.scenario.is_none() => {
+                self.load_over(card_scenario(path)?)
+            }
+            _ => self.load(),
+        }
+    }
+}
+
+/// The config file's `[suite]` table.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SuiteFile {
+    pub scenario: Option<PathBuf>,
+    pub seed: Option<u64>,
+    pub namespace: Option<String>,
+    pub domain_id: Option<u16>,
+    pub loopback: Option<bool>,
+    pub realtime: Option<bool>,
+    pub step_timeout_s: Option<f64>,
+}
+
+/// The config file's `[gateway]` table.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GatewayFile {
+    pub policy: Option<String>,
+    pub onnx_backend: Option<String>,
+}
+
+/// A node config file.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConfigFile {
+    #[serde(default)]
+    pub suite: SuiteFile,
+    #[serde(default)]
+    pub gateway: GatewayFile,
+}
+
+impl ConfigFile {
+    /// Reads a config file; relative paths in it become relative to its directory.
+    pub fn read(path: &Path) -> Result<ConfigFile> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading config file {}", path.display()))?;
+        let mut c: ConfigFile = toml::from_str(&text)
+            .with_context(|| format!("config file {} is malformed", path.display()))?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        if let Some(s) = &c.suite.scenario {
+            if s.is_relative() {
+                c.suite.scenario = Some(dir.join(s));
+            }
+        }
+        if let Some(p) = &c.gateway.policy {
+            if p.ends_with(".onnx") && Path::new(p).is_relative() {
+                c.gateway.policy = Some(dir.join(p).display().to_string());
+            }
+        }
+        Ok(c)
+    }
+}
+
+/// The flags every node takes.
+#[derive(Args, Debug, Clone, Default)]
+pub struct NodeArgs {
+    /// Config file (TOML, tables [suite] and [gateway]); flags override it.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Topic namespace of the suite (`/` by default): topics are NS/uavN/pose, NS/gains, ...
+    #[arg(long, value_name = "NS")]
+    pub namespace: Option<String>,
+    /// DDS domain id; default ROS_DOMAIN_ID, else 0.
+    #[arg(long, value_name = "ID")]
+    pub domain_id: Option<u16>,
+    /// Use the loopback interface only for DDS (what `glo mission` does).
+    #[arg(long)]
+    pub loopback: bool,
+}
+
+/// The settings every node resolves from its flags and config file.
+#[derive(Debug, Clone)]
+pub struct Resolved {
+    pub file: ConfigFile,
+    pub scenario: ScenarioArgs,
+    pub namespace: String,
+    pub domain_id: u16,
+    pub loopback: bool,
+}
+
+impl NodeArgs {
+    /// Flags over the config file over the defaults.
+    pub fn resolve(&self) -> Result<Resolved> {
+        let file = match &self.config {
+            Some(p) => ConfigFile::read(p)?,
+            None => ConfigFile::default(),
+        };
+        let mut scenario = self.scenario.clone();
+        if scenario.scenario.is_none() {
+            scenario.scenario = file.suite.scenario.clone();
+        }
+        if scenario.seed.is_none() {
+            scenario.seed = file.suite.seed;
+        }
+        Ok(Resolved {
+            namespace: self
+                .namespace
+                .clone()
+                .or_else(|| file.suite.namespace.clone())
+                .unwrap_or_else(|| "/".into()),
+            domain_id: crate::dds::domain_id(self.domain_id.or(file.suite.domain_id))?,
+            loopback: self.loopback || file.suite.loopback.unwrap_or(false),
+            scenario,
+            file,
+        })
+    }
+}
+
+impl Resolved {
+    /// The gateway's policy: the flag, else the config file, else `heuristic`.
+    pub fn policy(&self, flag: Option<&PolicyArg>) -> Result<PolicyArg> {
+        if let Some(p) = flag {
+            return Ok(p.clone());
+        }
+        match &self.file.gateway.policy {
+            Some(s) => s
+                .parse()
+                .map_err(|e: String| anyhow::anyhow!("config [gateway] policy: {e}")),
+            None => Ok(PolicyArg::Builtin(BuiltinPolicy::Heuristic)),
+        }
+    }
+
+    /// The ONNX backend: the flag, else the config file, else auto.
+    pub fn onnx_backend(&self, flag: Option<BackendChoice>) -> Result<BackendChoice> {
+        if let Some(b) = flag {
+            return Ok(b);
+        }
+        match &self.file.gateway.onnx_backend {
+            Some(s) => s
+                .parse()
+                .map_err(|e| anyhow::anyhow!("config [gateway] onnx_backend: {e}")),
+            None => Ok(BackendChoice::Auto),
+        }
+    }
+}

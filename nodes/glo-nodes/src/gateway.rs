@@ -1,0 +1,329 @@
+//! `gateway_node --uav N`: one UAV's LoRa gateway and flight brain. It subscribes to what UAV N
+//! can observe at step t (its pose and status, its associated EDs' positions and gains, the
+//! other UAVs' poses, of which the observation keeps those within the sensing radius), builds
+//! o_N[t] with the model's observation builder (`ObservationLayout::write`, the code training
+//! uses), asks its policy (the ONNX actor with its GRU state, or a built-in one) for an action,
+//! applies the model's return-to-home failsafe, and publishes the move's end point as its
+//! setpoint and the action's SF and TP as the LoRa configuration of its EDs.
+
+use std::collections::BTreeMap;
+use std::pin::Pin;
+use std::sync::Arc;
+
+use anyhow::{anyhow, Result};
+use futures::{Stream, StreamExt};
+use glo_model::nalgebra::Vector2;
+use glo_model::rng::{self, Purpose};
+use glo_model::{AgentPolicy, Model};
+use glo_msgs::geometry_msgs::PoseStamped;
+use glo_msgs::glo_msgs::{AssociatedEds, LoraConfig, UavStatus};
+use rand_chacha::ChaCha8Rng;
+use ros2_client::Node;
+
+use crate::topics::Topics;
+use crate::{dds, qos, wire};
+
+/// Why an input was refused.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum InputError {
+    #[error("pose of UAV {uav}: the stamp is no step's sim time")]
+    PoseStamp { uav: usize },
+    #[error("pose of UAV {uav} at step {step} is not finite or not in frame `map`")]
+    PoseValue { uav: usize, step: u32 },
+    #[error("status of step {step}: propulsion power {value} is not finite and >= 0")]
+    Status { step: u32, value: f64 },
+    #[error("associated EDs of step {step}: {what}")]
+    Cell { step: u32, what: String },
+}
+
+/// What a gateway commands for one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Command {
+    pub step: u32,
+    /// The end point of the chosen move, map frame.
+    pub setpoint: Vector2<f64>,
+    /// Heading of the move (ENU yaw, radians).
+    pub yaw: f64,
+    pub spreading_factor: u8,
+    pub tx_power_dbm: f64,
+    /// The policy's action (indices), before the failsafe.
+    pub action: glo_model::Action,
+    /// Whether the return-to-home failsafe flies this move.
+    pub returning: bool,
+}
+
+/// One gateway's view of the mission and its decision maker.
+pub struct Gateway {
+    model: Arc<Model>,
+    uav: usize,
+    agent: Box<dyn AgentPolicy>,
+    noise: ChaCha8Rng,
+    returning: bool,
+    obs: Vec<f32>,
+    poses: BTreeMap<u32, Vec<Option<Vector2<f64>>>>,
+    power: BTreeMap<u32, f64>,
+    cells: BTreeMap<u32, AssociatedEds>,
+    last_acted: Option<u32>,
+}
+
+impl Gateway {
+    /// The gateway of UAV `uav` flying `agent`, at the start of the mission (episode 0 of
+    /// environment 0: the same observation-noise stream as `glo episode`).
+    pub fn new(model: Arc<Model>, uav: usize, mut agent: Box<dyn AgentPolicy>) -> Self {
+        agent.reset(0);
+        Gateway {
+            noise: rng::stream(
+                model.scenario.seed,
+                Purpose::ObservationNoise,
+                0,
+                0,
+                uav as u64,
+            ),
+            obs: vec![0.0; model.obs.dim()],
+            uav,
+            agent,
+            model,
+            returning: false,
+            poses: BTreeMap::new(),
+            power: BTreeMap::new(),
+            cells: BTreeMap::new(),
+            last_acted: None,
+        }
+    }
+
+    fn fresh(&self, step: u32) -> bool {
+        self.last_acted.is_none_or(|d| step > d) && (step as usize) < self.model.steps()
+    }
+
+    /// Files UAV `w`'s pose (its own or a neighbour's).
+    pub fn on_pose(&mut self, w: usize, m: &PoseStamped) -> Result<(), InputError> {
+        let step = wire::step_of(&m.header.stamp, self.model.scenario.dt())
+            .ok_or(InputError::PoseStamp { uav: w })?;
+        let p = wire::horizontal(m);
+        if !(p.x.is_finite() && p.y.is_finite() && wire::in_map_frame(&m.header)) {
+            return Err(InputError::PoseValue { uav: w, step });
+        }
+        if self.fresh(step) {
+            let n = self.model.n_uavs();
+            self.poses.entry(step).or_insert_with(|| vec![None; n])[w] = Some(p);
+        }
+        Ok(())
+    }
+
+    /// Files the UAV's status (its propulsion power kappa_u[t]).
+    pub fn on_status(&mut self, m: &UavStatus) -> Result<(), InputError> {
+        let p = m.propulsion_power_w;
+        if !(p.is_finite() && p >= 0.0) {
+            return Err(InputError::Status {
+                step: m.step,
+                value: p,
+            });
+        }
+        if self.fresh(m.step) {
+            self.power.insert(m.step, p);
+        }
+        Ok(())
+    }
+
+    /// Files the UAV's associated EDs.
+    pub fn on_cell(&mut self, m: AssociatedEds) -> Result<(), InputError> {
+        let step = m.step;
+        let bad = |what: String| Err(InputError::Cell { step, what });
+        if m.uav as usize != self.uav {
+            return bad(format!("for UAV {}, this is UAV {}", m.uav, self.uav));
+        }
+        let k = m.ed_ids.len();
+        if m.positions.len() != k || m.gain_db.len() != k {
+            return bad(format!(
+                "{k} ids, {} positions and {} gains; they must be equal",
+                m.positions.len(),
+                m.gain_db.len()
+            ));
+        }
+        if let Some(&e) = m.ed_ids.iter().find(|&&e| e as usize >= self.model.n_eds()) {
+            return bad(format!(
+                "ED id {e} is out of range 0..{}",
+                self.model.n_eds()
+            ));
+        }
+        if let Some(i) = (0..k).find(|&i| {
+            let p = &m.positions[i];
+            !(p.x.is_finite() && p.y.is_finite() && m.gain_db[i].is_finite())
+        }) {
+            return bad(format!(
+                "ED {} has a position or gain that is not finite",
+                m.ed_ids[i]
+            ));
+        }
+        if self.fresh(step) {
+            self.cells.insert(step, m);
+        }
+        Ok(())
+    }
+
+    /// The command for the newest step whose inputs are all in and that is not done yet.
+    pub fn poll(&mut self) -> Option<Command> {
+        let step = *self.poses.keys().rev().find(|s| {
+            self.fresh(**s)
+                && self.poses[s].iter().all(Option::is_some)
+                && self.power.contains_key(s)
+                && self.cells.contains_key(s)
+        })?;
+        let cmd = self.act(step);
+        self.last_acted = Some(step);
+        self.poses.retain(|&s, _| s > step);
+        self.power.retain(|&s, _| s > step);
+        self.cells.retain(|&s, _| s > step);
+        Some(cmd)
+    }
+
+    /// Builds o_u[t] (eq. 25) from the filed inputs of `step` and decides.
+    fn act(&mut self, step: u32) -> Command {
+        let m = Arc::clone(&self.model);
+        let u = self.uav;
+        let poses: Vec<Vector2<f64>> = self.poses[&step]
+            .iter()
+            .map(|p| p.expect("complete"))
+            .collect();
+        let cell = &self.cells[&step];
+        let pos = poses[u];
+        let eds = cell
+            .positions
+            .iter()
+            .zip(&cell.gain_db)
+            .map(|(p, &g)| (Vector2::new(p.x, p.y), g));
+        let others = poses
+            .iter()
+            .enumerate()
+            .filter(|&(w, _)| w != u)
+            .map(|(_, q)| *q);
+        m.obs.write(
+            &mut self.obs,
+            &pos,
+            self.power[&step],
+            step as usize,
+            eds,
+            others,
+            Some(&mut self.noise),
+        );
+        let action = self.agent.act(&self.obs);
+        let (mut d, mut s) = (action.direction, action.speed);
+        if let Some((d2, s2)) = m.return_to_home_move(u, &pos, step as usize, &mut self.returning) {
+            (d, s) = (d2, s2);
+        }
+        let setpoint = m.mobility.setpoint(&pos, d, s);
+        let delta = setpoint - pos;
+        let yaw = if delta.norm() > 1e-9 {
+            delta.y.atan2(delta.x)
+        } else {
+            glo_model::mobility::heading(&pos, &m.mobility.cs, m.mobility.directions_rad[d])
+        };
+        let lora = &m.scenario.lora;
+        Command {
+            step,
+            setpoint,
+            yaw,
+            spreading_factor: lora.spreading_factors[m.effective_sf(action.sf)],
+            tx_power_dbm: lora.tp_dbm[m.effective_tp(action.tp)],
+            action,
+            returning: self.returning,
+        }
+    }
+
+    /// The agent's name.
+    pub fn policy_name(&self) -> &'static str {
+        self.agent.name()
+    }
+}
+
+enum Incoming {
+    Pose(usize, PoseStamped),
+    Status(UavStatus),
+    Cell(AssociatedEds),
+    ReadError(String, String),
+}
+
+/// Runs gateway `uav` on `node` until SIGINT/SIGTERM.
+pub async fn run(
+    model: Arc<Model>,
+    topics: &Topics,
+    node: &mut Node,
+    uav: usize,
+    agent: Box<dyn AgentPolicy>,
+) -> Result<()> {
+    let n = model.n_uavs();
+    let dt = model.scenario.dt();
+    let h = model.scenario.uav.altitude_m;
+    let pose_subs = (0..n)
+        .map(|w| dds::subscription::<PoseStamped>(node, &topics.pose(w), &qos::step()))
+        .collect::<Result<Vec<_>>>()?;
+    let status_sub = dds::subscription::<UavStatus>(node, &topics.status(uav), &qos::step())?;
+    let cell_sub =
+        dds::subscription::<AssociatedEds>(node, &topics.associated_eds(uav), &qos::step())?;
+    let sp_pub = dds::publisher::<PoseStamped>(node, &topics.setpoint(uav), &qos::step())?;
+    let lora_pub = dds::publisher::<LoraConfig>(node, &topics.lora_config(uav), &qos::step())?;
+    let mut streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
+        Box::pin(status_sub.async_stream().map(|r| match r {
+            Ok((m, _)) => Incoming::Status(m),
+            Err(e) => Incoming::ReadError("status".into(), format!("{e:?}")),
+        })),
+        Box::pin(cell_sub.async_stream().map(|r| match r {
+            Ok((m, _)) => Incoming::Cell(m),
+            Err(e) => Incoming::ReadError("associated_eds".into(), format!("{e:?}")),
+        })),
+    ];
+    for (w, s) in pose_subs.iter().enumerate() {
+        streams.push(Box::pin(s.async_stream().map(move |r| match r {
+            Ok((m, _)) => Incoming::Pose(w, m),
+            Err(e) => Incoming::ReadError(format!("uav{w}/pose"), format!("{e:?}")),
+        })));
+    }
+    let mut incoming = futures::stream::select_all(streams);
+    let mut gw = Gateway::new(Arc::clone(&model), uav, agent);
+    let shutdown = dds::shutdown_signal();
+    tokio::pin!(shutdown);
+    tracing::info!(uav, policy = gw.policy_name(), "gateway up");
+    loop {
+        let msg = tokio::select! {
+            m = incoming.next() => m.ok_or_else(|| anyhow!("subscriptions closed"))?,
+            _ = &mut shutdown => break,
+        };
+        let r = match msg {
+            Incoming::Pose(w, m) => gw.on_pose(w, &m),
+            Incoming::Status(m) => gw.on_status(&m),
+            Incoming::Cell(m) => gw.on_cell(m),
+            Incoming::ReadError(topic, e) => {
+                tracing::warn!(topic, error = %e, "dropped a sample that does not decode");
+                Ok(())
+            }
+        };
+        if let Err(e) = r {
+            tracing::error!(uav, error = %e, "refused an input");
+        }
+        while let Some(c) = gw.poll() {
+            let t = c.step as usize;
+            lora_pub
+                .async_publish(LoraConfig {
+                    header: wire::header(t, dt, ""),
+                    step: c.step,
+                    spreading_factor: c.spreading_factor,
+                    tx_power_dbm: c.tx_power_dbm,
+                })
+                .await
+                .map_err(|e| anyhow!("publishing the LoRa configuration: {e:?}"))?;
+            sp_pub
+                .async_publish(wire::pose_stamped(&c.setpoint, h, c.yaw, t, dt))
+                .await
+                .map_err(|e| anyhow!("publishing the setpoint: {e:?}"))?;
+            tracing::debug!(
+                step = c.step,
+                x = c.setpoint.x,
+                y = c.setpoint.y,
+                sf = c.spreading_factor,
+                "commanded"
+            );
+        }
+    }
+    tracing::info!(uav, "gateway stopped");
+    Ok(())
+}

@@ -1,0 +1,22 @@
+//! Logs through `tracing` to stderr; `RUST_LOG` filters (default `info`, RustDDS and
+//! ros2-client at `error`).
+//!
+//! The default filter silences one RustDDS error that every node logs once: ros2-client 0.12.1's
+//! spinner subscribes to `/clock` as `builtin_interfaces/Time` (rclcpp uses
+//! `rosgraph_msgs/Clock`, which the sim node publishes; both are the same CDR bytes), and
+//! RustDDS's discovery database reports the two type names of one topic as "Inconsistent topic
+//! update". It also silences RustDDS's UDP listener, which on a loopback-only participant
+//! (`--loopback`; `lo` has no multicast here) logs failed multicast joins and leaves that do not
+//! matter: same-host peers are found through RustDDS's localhost unicast discovery. A socket that
+//! cannot be opened still fails the node's start. `RUST_LOG=info` shows everything again.
+
+/// Installs the stderr subscriber every node binary uses.
+pub fn init() {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,ort=warn,ros2_client=error,rustdds=error,rustdds::discovery::discovery_db=off,rustdds::network::udp_listener=off".into()),
+        )
+        .with_writer(std::io::stderr)
+        .try_init();
+}
