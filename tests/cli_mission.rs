@@ -1,0 +1,281 @@
+//! `glo mission`: the node suite (sim_node, association_node, one gateway_node per UAV, as
+//! separate processes talking DDS over loopback) flies the same mission as `glo episode`, and
+//! refuses or reports what goes wrong.
+//!
+//! The node binaries must sit beside `glo` (`cargo test --workspace --all-targets` builds them).
+//! Each test uses its own DDS domain so that tests running in parallel do not meet.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn glo() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_glo"));
+    c.env("RUST_BACKTRACE", "0").env_remove("ROS_DOMAIN_ID");
+    c
+}
+
+fn bin(name: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_BIN_EXE_glo")).with_file_name(name);
+    assert!(
+        p.is_file(),
+        "{} is not built: run cargo test --workspace --all-targets",
+        p.display()
+    );
+    p
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn run_json(cmd: &mut Command) -> Value {
+    let out = cmd.output().expect("glo runs");
+    assert!(
+        out.status.success(),
+        "failed ({:?}):\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
+}
+
+/// Asserts two summaries agree: every number to `rel` relative, everything else exactly.
+fn assert_same(a: &Value, b: &Value, rel: f64, path: &str) {
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            let tol = rel * x.abs().max(y.abs()).max(1e-300);
+            assert!((x - y).abs() <= tol, "{path}: {x} vs {y}");
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            let kx: Vec<_> = x.keys().collect();
+            let ky: Vec<_> = y.keys().collect();
+            assert_eq!(kx, ky, "{path}: keys");
+            for k in x.keys() {
+                assert_same(&x[k], &y[k], rel, &format!("{path}.{k}"));
+            }
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{path}: length");
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                assert_same(p, q, rel, &format!("{path}[{i}]"));
+            }
+        }
+        _ => assert_eq!(a, b, "{path}"),
+    }
+}
+
+fn mission_equals_episode(domain: u16, args: &[&str]) -> Value {
+    let mission = run_json(
+        glo()
+            .current_dir(root())
+            .args(["mission", "--json", "--domain-id", &domain.to_string()])
+            .args(args),
+    );
+    let episode = run_json(
+        glo()
+            .current_dir(root())
+            .args(["episode", "--json"])
+            .args(args),
+    );
+    assert_same(&mission, &episode, 1e-9, "summary");
+    assert_eq!(mission["steps"], 400);
+    mission
+}
+
+#[test]
+fn a_heuristic_mission_over_dds_equals_the_episode() {
+    let s = mission_equals_episode(
+        101,
+        &[
+            "--policy",
+            "heuristic",
+            "--uavs",
+            "2",
+            "--eds",
+            "50",
+            "--seed",
+            "41",
+        ],
+    );
+    // A real mission, not an idle one: EDs served and both UAVs home.
+    assert!(s["associated_mean"].as_f64().unwrap() > 20.0, "{s}");
+    assert_eq!(s["arrived"], 2);
+}
+
+#[test]
+fn a_five_uav_heuristic_mission_with_400_eds_equals_the_episode() {
+    mission_equals_episode(
+        102,
+        &[
+            "--policy",
+            "heuristic",
+            "--uavs",
+            "5",
+            "--eds",
+            "400",
+            "--seed",
+            "233",
+        ],
+    );
+}
+
+#[test]
+fn the_shipped_onnx_policy_over_dds_equals_the_episode() {
+    for (domain, seed) in [(103, "7"), (104, "490")] {
+        let s = mission_equals_episode(
+            domain,
+            &["--policy", "policies/glo_mappo_u2_v50.onnx", "--seed", seed],
+        );
+        assert_eq!(s["policy"], "glo_mappo_u2_v50");
+    }
+}
+
+#[test]
+fn a_mission_with_a_random_association_and_noisy_gains_equals_the_episode() {
+    // The association node and the gateways draw the same random streams as the environment.
+    mission_equals_episode(
+        105,
+        &[
+            "--policy",
+            "heuristic",
+            "--ablation",
+            "random-association",
+            "--set",
+            "observation.noisy_gains=true",
+            "--seed",
+            "688",
+        ],
+    );
+}
+
+fn fails(cmd: &mut Command, needles: &[&str]) -> String {
+    let out: Output = cmd.output().expect("runs");
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "an error exit:\n{err}");
+    assert!(out.stdout.is_empty(), "nothing on stdout");
+    for n in needles {
+        assert!(err.contains(n), "stderr does not mention `{n}`:\n{err}");
+    }
+    err
+}
+
+#[test]
+fn a_gateway_refuses_a_policy_whose_card_does_not_fit_the_scenario() {
+    let onnx = root().join("policies/glo_mappo_u2_v50.onnx");
+    // The card says U = 2.
+    fails(
+        Command::new(bin("gateway_node"))
+            .args([
+                "--uav",
+                "0",
+                "--uavs",
+                "3",
+                "--domain-id",
+                "106",
+                "--policy",
+            ])
+            .arg(&onnx),
+        &["refusing to start gateway 0", "U"],
+    );
+    // Through glo mission: the launcher stops the suite and shows the gateway's refusal.
+    fails(
+        glo()
+            .args(["mission", "--uavs", "3", "--domain-id", "106", "--policy"])
+            .arg(&onnx),
+        &["gateway_0 exited", "refusing to start gateway 0"],
+    );
+    fails(
+        Command::new(bin("gateway_node")).args(["--uav", "2", "--domain-id", "106"]),
+        &["--uav 2 is out of range", "2 UAVs"],
+    );
+}
+
+#[test]
+fn a_node_that_dies_stops_the_mission_with_its_name_and_log() {
+    let dir = std::env::temp_dir().join(format!("glo-mission-dies-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let suite = dir.join("suite.toml");
+    // Gateway 1 gets a flag it does not know and exits at once.
+    std::fs::write(
+        &suite,
+        r#"
+[[node]]
+name = "sim"
+executable = "sim_node"
+args = ["--config", "{config}"]
+main = true
+[[node]]
+name = "association"
+executable = "association_node"
+args = ["--config", "{config}"]
+[[node]]
+name = "gateway_{uav}"
+executable = "gateway_node"
+args = ["--config", "{config}", "--uav", "{uav}", "--bogus-{uav}"]
+per_uav = true
+"#,
+    )
+    .unwrap();
+    fails(
+        glo()
+            .args(["mission", "--policy", "heuristic", "--domain-id", "107"])
+            .arg("--suite")
+            .arg(&suite),
+        &["exited", "before the mission ended", "--bogus-"],
+    );
+}
+
+#[test]
+fn lock_step_names_what_it_waited_for_when_no_gateway_answers() {
+    // A sim and an association node, but no gateways: step 0 cannot complete.
+    let mut assoc = Command::new(bin("association_node"))
+        .args(["--domain-id", "108", "--loopback"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let r = std::panic::catch_unwind(|| {
+        fails(
+            Command::new(bin("sim_node")).args([
+                "--domain-id",
+                "108",
+                "--loopback",
+                "--step-timeout-s",
+                "2",
+            ]),
+            &[
+                "step 0: nothing from",
+                "/uav0/setpoint",
+                "/uav1/lora_config",
+                "domain 108",
+            ],
+        )
+    });
+    let _ = assoc.kill();
+    let _ = assoc.wait();
+    let err = r.unwrap();
+    // The association node answered, so it is not in the list.
+    assert!(!err.contains("/association,"), "{err}");
+}
+
+#[test]
+fn bad_node_parameters_are_named() {
+    fails(
+        Command::new(bin("sim_node")).env("ROS_DOMAIN_ID", "abc"),
+        &["ROS_DOMAIN_ID=`abc`"],
+    );
+    fails(
+        Command::new(bin("sim_node")).env("ROS_DOMAIN_ID", "300"),
+        &["domain id 300 is out of range"],
+    );
+    let dir = std::env::temp_dir().join(format!("glo-mission-cfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("bad.toml");
+    std::fs::write(&cfg, "[suite]\nrealtim = true\n").unwrap();
+    fails(
+        Command::new(bin("sim_node")).arg("--config").arg(&cfg),
+        &["bad.toml", "realtim"],
+    );
+}
