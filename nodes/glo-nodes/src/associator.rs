@@ -282,3 +282,91 @@ pub async fn run(model: Arc<Model>, topics: &Topics, node: &mut Node) -> Result<
     tracing::info!("association node stopped");
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glo_model::{Action, Env, Scenario};
+    use glo_msgs::geometry_msgs::Point;
+
+    #[test]
+    fn the_node_assigns_as_the_environment_and_refuses_bad_inputs() {
+        let sets: Vec<String> = ["uav.count=3", "ed.count=60", "seed=41"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let m = Arc::new(Model::new(Scenario::default().with_overrides(&sets).unwrap()).unwrap());
+        let (dt, v) = (m.scenario.dt(), m.n_eds());
+        let mut st = AssociationState::new(Arc::clone(&m));
+        let eds = EdPositions {
+            positions: m.eds.iter().map(|g| wire::point(g, 0.0)).collect(),
+            ..Default::default()
+        };
+        assert_eq!(
+            st.on_eds(&EdPositions::default()),
+            Err(InputError::EdCount {
+                got: 0,
+                expected: 60
+            })
+        );
+        let mut nan = eds.clone();
+        nan.positions[7] = Point {
+            x: f64::NAN,
+            ..Default::default()
+        };
+        assert_eq!(st.on_eds(&nan), Err(InputError::EdNotFinite(7)));
+        st.on_eds(&eds).unwrap();
+        let mut env = Env::new(Arc::clone(&m), 0);
+        for _ in 0..5 {
+            let t = env.t();
+            let g = GainMatrix {
+                step: t as u32,
+                n_uavs: 3,
+                n_eds: v as u32,
+                gain_db: env.gains().db.clone(),
+                ..Default::default()
+            };
+            let mut short = g.clone();
+            short.gain_db.pop();
+            assert!(matches!(
+                st.on_gains(short),
+                Err(InputError::GainShape { .. })
+            ));
+            st.on_gains(g).unwrap();
+            for (w, p) in env.positions().iter().enumerate() {
+                assert!(st.poll().is_none(), "waits for every pose");
+                st.on_pose(w, &wire::pose_stamped(p, 150.0, 0.0, t, dt))
+                    .unwrap();
+            }
+            let a = st.poll().expect("complete").unwrap();
+            assert_eq!(a.association.uav_of_ed, env.association());
+            assert_eq!(a.association.step, t as u32);
+            for (u, c) in a.cells.iter().enumerate() {
+                assert_eq!(c.ed_ids.len() as u32, a.association.load[u]);
+                for (k, &e) in c.ed_ids.iter().enumerate() {
+                    assert_eq!(env.association()[e as usize], u as i32);
+                    assert_eq!(c.gain_db[k], env.gains().get_db(u, e as usize));
+                }
+            }
+            env.step(&[Action::default(); 3]).unwrap();
+        }
+        // A matrix with a NaN gain is refused by the model's Algorithm 1, naming the entry.
+        let t = env.t();
+        let mut g = env.gains().db.clone();
+        g[4] = f64::NAN;
+        st.on_gains(GainMatrix {
+            step: t as u32,
+            n_uavs: 3,
+            n_eds: v as u32,
+            gain_db: g,
+            ..Default::default()
+        })
+        .unwrap();
+        for (w, p) in env.positions().iter().enumerate() {
+            st.on_pose(w, &wire::pose_stamped(p, 150.0, 0.0, t, dt))
+                .unwrap();
+        }
+        let e = st.poll().expect("complete").unwrap_err();
+        assert!(e.to_string().contains("gain of UAV 0 to ED 4"), "{e}");
+    }
+}

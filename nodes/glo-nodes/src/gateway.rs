@@ -234,6 +234,11 @@ impl Gateway {
     pub fn policy_name(&self) -> &'static str {
         self.agent.name()
     }
+
+    /// The last observation o_u[t] the gateway built.
+    pub fn observation(&self) -> &[f32] {
+        &self.obs
+    }
 }
 
 enum Incoming {
@@ -326,4 +331,167 @@ pub async fn run(
     }
     tracing::info!(uav, "gateway stopped");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glo_model::policy::builtin_agent;
+    use glo_model::{Action, BuiltinPolicy, Env, Scenario};
+    use glo_msgs::geometry_msgs::Point;
+
+    fn model(sets: &[&str]) -> Arc<Model> {
+        let s: Vec<String> = sets.iter().map(|x| x.to_string()).collect();
+        Arc::new(Model::new(Scenario::default().with_overrides(&s).unwrap()).unwrap())
+    }
+
+    /// The messages the sim and association nodes would send UAV `u` at the env's step.
+    fn feed(gw: &mut Gateway, env: &Env, u: usize) {
+        let m = env.model();
+        let (t, dt) = (env.t(), m.scenario.dt());
+        for (w, p) in env.positions().iter().enumerate() {
+            gw.on_pose(w, &wire::pose_stamped(p, 150.0, 0.3, t, dt))
+                .unwrap();
+        }
+        gw.on_status(&UavStatus {
+            step: t as u32,
+            propulsion_power_w: env.propulsion_power()[u],
+            ..Default::default()
+        })
+        .unwrap();
+        let ids: Vec<u32> = (0..m.n_eds())
+            .filter(|&v| env.association()[v] == u as i32)
+            .map(|v| v as u32)
+            .collect();
+        gw.on_cell(AssociatedEds {
+            step: t as u32,
+            uav: u as u32,
+            positions: ids
+                .iter()
+                .map(|&v| wire::point(&m.eds[v as usize], 0.0))
+                .collect(),
+            gain_db: ids
+                .iter()
+                .map(|&v| env.gains().get_db(u, v as usize))
+                .collect(),
+            ed_ids: ids,
+            ..Default::default()
+        })
+        .unwrap();
+    }
+
+    #[test]
+    fn the_gateway_observes_what_the_environment_observes() {
+        // Noisy gains and a sensing radius that sees some neighbours: every block of eq. 25.
+        let m = model(&[
+            "uav.count=3",
+            "ed.count=40",
+            "observation.noisy_gains=true",
+            "observation.sensing_radius_m=400",
+        ]);
+        let d = m.obs.dim();
+        let mut env = Env::new(Arc::clone(&m), 0);
+        let u = 1;
+        let agent = builtin_agent(BuiltinPolicy::Heuristic, &m, 0, u);
+        let mut gw = Gateway::new(Arc::clone(&m), u, agent);
+        let mut reference = builtin_agent(BuiltinPolicy::Heuristic, &m, 0, u);
+        reference.reset(0);
+        for _ in 0..30 {
+            let obs = env.observations();
+            feed(&mut gw, &env, u);
+            let c = gw.poll().expect("all inputs of the step are in");
+            assert!(gw.poll().is_none(), "one command per step");
+            let mine = &obs[u * d..(u + 1) * d];
+            assert_eq!(
+                gw.observation()
+                    .iter()
+                    .map(|x| x.to_bits())
+                    .collect::<Vec<_>>(),
+                mine.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                "step {}",
+                env.t()
+            );
+            let a = reference.act(mine);
+            assert_eq!(c.action, a);
+            let pos = env.positions()[u];
+            assert_eq!(c.setpoint, m.mobility.setpoint(&pos, a.direction, a.speed));
+            assert_eq!(c.spreading_factor, m.scenario.lora.spreading_factors[a.sf]);
+            let acts: Vec<Action> = (0..3).map(|_| a).collect();
+            env.step(&acts).unwrap();
+        }
+    }
+
+    #[test]
+    fn bad_inputs_are_refused_by_name_and_stale_ones_ignored() {
+        let m = model(&["uav.count=2", "ed.count=5"]);
+        let agent = builtin_agent(BuiltinPolicy::Heuristic, &m, 0, 0);
+        let mut gw = Gateway::new(Arc::clone(&m), 0, agent);
+        let cell = |f: &dyn Fn(&mut AssociatedEds)| {
+            let mut c = AssociatedEds {
+                step: 0,
+                uav: 0,
+                ed_ids: vec![1],
+                positions: vec![Point::default()],
+                gain_db: vec![-90.0],
+                ..Default::default()
+            };
+            f(&mut c);
+            c
+        };
+        let e = gw.on_cell(cell(&|c| c.uav = 1)).unwrap_err();
+        assert!(e.to_string().contains("for UAV 1, this is UAV 0"), "{e}");
+        let e = gw.on_cell(cell(&|c| c.gain_db.clear())).unwrap_err();
+        assert!(
+            e.to_string().contains("1 ids, 1 positions and 0 gains"),
+            "{e}"
+        );
+        let e = gw.on_cell(cell(&|c| c.ed_ids[0] = 5)).unwrap_err();
+        assert!(
+            e.to_string().contains("ED id 5 is out of range 0..5"),
+            "{e}"
+        );
+        let e = gw.on_cell(cell(&|c| c.gain_db[0] = f64::NAN)).unwrap_err();
+        assert!(e.to_string().contains("not finite"), "{e}");
+        let mut p = wire::pose_stamped(&Vector2::new(1.0, 2.0), 150.0, 0.0, 0, 0.5);
+        p.header.frame_id = "odom".into();
+        assert_eq!(
+            gw.on_pose(0, &p),
+            Err(InputError::PoseValue { uav: 0, step: 0 })
+        );
+        p.header.frame_id = "map".into();
+        p.pose.position.x = f64::INFINITY;
+        assert!(gw.on_pose(0, &p).is_err());
+        p.pose.position.x = 1.0;
+        p.header.stamp.nanosec = 250_000_000;
+        assert_eq!(gw.on_pose(0, &p), Err(InputError::PoseStamp { uav: 0 }));
+        let e = gw
+            .on_status(&UavStatus {
+                propulsion_power_w: -1.0,
+                ..Default::default()
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("propulsion power -1"), "{e}");
+        // Nothing complete yet; then a full step 0 and a command.
+        assert!(gw.poll().is_none());
+        gw.on_cell(cell(&|_| {})).unwrap();
+        for w in 0..2 {
+            gw.on_pose(
+                w,
+                &wire::pose_stamped(&Vector2::new(10.0, 20.0 * w as f64), 150.0, 0.0, 0, 0.5),
+            )
+            .unwrap();
+        }
+        gw.on_status(&UavStatus {
+            propulsion_power_w: 168.0,
+            ..Default::default()
+        })
+        .unwrap();
+        assert_eq!(gw.poll().map(|c| c.step), Some(0));
+        // Step 0 again (a late duplicate) is ignored, and so is a step past the mission.
+        gw.on_cell(cell(&|_| {})).unwrap();
+        assert!(gw.poll().is_none());
+        let t_end = m.steps() as u32;
+        gw.on_cell(cell(&|c| c.step = t_end)).unwrap();
+        assert!(gw.poll().is_none());
+    }
 }
