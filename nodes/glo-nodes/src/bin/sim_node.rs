@@ -51,7 +51,9 @@ fn main() -> Result<()> {
     logging::init();
     let cli = Cli::parse();
     let r = cli.node.resolve()?;
-    let model = Arc::new(Model::new(r.scenario.load()?)?);
+    // The suite's one scenario: as the gateways resolve it (a policy card's when [gateway]
+    // policy is an ONNX file and no scenario file is given).
+    let model = Arc::new(Model::new(r.scenario.load_for(&r.policy(None)?)?)?);
     let timeout = cli
         .step_timeout_s
         .or(r.file.suite.step_timeout_s)
