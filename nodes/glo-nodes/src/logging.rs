@@ -18,5 +18,7 @@ pub fn init() {
                 .unwrap_or_else(|_| "info,ort=warn,ros2_client=error,rustdds=error,rustdds::discovery::discovery_db=off,rustdds::network::udp_listener=off".into()),
         )
         .with_writer(std::io::stderr)
+        // Colours only on a terminal: `glo mission` sends each node's log to a file.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
 }
