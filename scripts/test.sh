@@ -13,6 +13,9 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "== set-up: .venv with the pinned Python packages and the glo_env bindings"
 bash scripts/setup.sh
 
+echo "== build: glo and the node binaries (the mission and interop tests start them as processes)"
+cargo build --workspace --release --locked
+
 echo "== Rust tests (release: the property tests run whole episodes; the ONNX tests use .venv's onnxruntime)"
 cargo test --workspace --all-targets --release --locked
 

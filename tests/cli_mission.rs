@@ -279,3 +279,39 @@ fn bad_node_parameters_are_named() {
         &["bad.toml", "realtim"],
     );
 }
+
+#[test]
+fn a_mission_over_mavlink_with_the_sim_as_px4_equals_the_episode() {
+    // Gateways stream setpoints as float32 NED over MAVLink 2 (signed), the sim plays each
+    // UAV's PX4 (offboard handshake) and flies them: the float32 rounding (6e-5 m at 1000 m)
+    // is far below the 0.39 m that separates the nearest moves, so the same moves are flown.
+    let dir = std::env::temp_dir().join(format!("glo-mission-mav-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key = dir.join("key");
+    std::fs::write(&key, "a passphrase").unwrap();
+    let mission = run_json(
+        glo()
+            .current_dir(root())
+            .args([
+                "mission",
+                "--json",
+                "--domain-id",
+                "109",
+                "--policy",
+                "heuristic",
+            ])
+            .args([
+                "--mavlink",
+                "udpin:127.0.0.1:14650",
+                "--mavlink-signing-key",
+            ])
+            .arg(&key),
+    );
+    let episode =
+        run_json(
+            glo()
+                .current_dir(root())
+                .args(["episode", "--json", "--policy", "heuristic"]),
+        );
+    assert_same(&mission, &episode, 1e-9, "summary");
+}

@@ -14,6 +14,7 @@ use glo_nodes::config::{PolicyArg, ScenarioArgs};
 use glo_policy::{BackendChoice, OnnxPolicy};
 use serde::Deserialize;
 
+mod bag_cmds;
 mod mission;
 use serde_json::json;
 
@@ -39,6 +40,15 @@ enum Command {
     /// Fly one mission with the ROS 2 node suite over real DDS: sim, association and one
     /// gateway per UAV as separate processes on loopback; prints the same summary as `episode`.
     Mission(mission::MissionArgs),
+    /// Record the running suite's topics as a rosbag2 bag (MCAP), like `ros2 bag record -a`,
+    /// until Ctrl-C; or repair a bag whose recorder was killed (--reindex).
+    Record(bag_cmds::RecordArgs),
+    /// Publish a recorded bag back onto DDS at the recorded pace or --rate times it, like
+    /// `ros2 bag play`.
+    Replay(bag_cmds::ReplayArgs),
+    /// Draw a mission (a bag or a `glo episode --trace` file) as the paper's Fig. 6: 2-D
+    /// trajectories, a 3-D view of the association links, connected EDs per UAV (PNG).
+    Plot(bag_cmds::PlotArgs),
     /// Print the full scenario (defaults, file and overrides merged) as TOML.
     Scenario(ScenarioArgs),
     /// Check or run an exported policy (NAME.onnx beside its model card NAME.json).
@@ -123,6 +133,9 @@ fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Episode(args) => episode(args),
         Command::Mission(args) => mission::mission(args),
+        Command::Record(args) => bag_cmds::record(args),
+        Command::Replay(args) => bag_cmds::replay(args),
+        Command::Plot(args) => bag_cmds::plot(args),
         Command::Scenario(args) => {
             print!("{}", args.load()?.to_toml_string());
             Ok(())

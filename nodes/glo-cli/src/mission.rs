@@ -51,9 +51,22 @@ pub struct MissionArgs {
     /// temporary one, removed after a successful mission.
     #[arg(long, value_name = "DIR")]
     log_dir: Option<PathBuf>,
+    /// Record the mission as a rosbag2 bag (MCAP) in this new directory: a `glo record`
+    /// process subscribes to every topic before the suite starts and closes the bag after the
+    /// sim has finished (see `glo record --help`).
+    #[arg(long, value_name = "DIR")]
+    record: Option<PathBuf>,
     /// Write each step's latency (gains out -> last answer in), microseconds, as JSON.
     #[arg(long, value_name = "FILE.json")]
     latency_out: Option<PathBuf>,
+    /// Fly over MAVLink too: each gateway streams its setpoints as a companion computer to
+    /// UAV N's autopilot at this URL with the port + N (udpin:127.0.0.1:14540 as for PX4
+    /// SITL), and the sim node plays the autopilots (PX4's offboard handshake, its kinematics).
+    #[arg(long, value_name = "udpin:HOST:PORT")]
+    mavlink: Option<String>,
+    /// MAVLink 2 signing key file for both ends (64 hex digits, or a passphrase).
+    #[arg(long, value_name = "FILE")]
+    mavlink_signing_key: Option<PathBuf>,
     /// Suite description (default: the shipped launch_scripts/suite.toml).
     #[arg(long, value_name = "FILE.toml")]
     suite: Option<PathBuf>,
@@ -117,6 +130,23 @@ pub fn mission(args: MissionArgs) -> Result<()> {
     std::fs::write(&scenario_path, sc.to_toml_string())
         .with_context(|| format!("writing {}", scenario_path.display()))?;
     let domain_id = glo_nodes::dds::domain_id(args.domain_id)?;
+    let vehicle = match &args.mavlink {
+        Some(url) => {
+            let rest = url.strip_prefix("udpin:").with_context(|| {
+                format!("--mavlink {url}: the sim node plays the vehicles over UDP only: use udpin:HOST:PORT")
+            })?;
+            let (_, port) = rest
+                .rsplit_once(':')
+                .with_context(|| format!("--mavlink {url} has no :PORT"))?;
+            Some(format!("udpout:127.0.0.1:{port}"))
+        }
+        None => None,
+    };
+    let signing_key = args
+        .mavlink_signing_key
+        .as_deref()
+        .map(absolute)
+        .transpose()?;
     let config = ConfigFile {
         suite: SuiteFile {
             scenario: Some(absolute(&scenario_path)?),
@@ -126,10 +156,14 @@ pub fn mission(args: MissionArgs) -> Result<()> {
             loopback: Some(!args.network),
             realtime: Some(args.realtime),
             step_timeout_s: Some(args.step_timeout_s),
+            mavlink_vehicle: vehicle,
+            mavlink_signing_key: signing_key,
         },
         gateway: GatewayFile {
             policy: Some(policy.to_arg()),
             onnx_backend: Some(args.onnx_backend.to_string()),
+            mavlink: args.mavlink.clone(),
+            autopilot: args.mavlink.as_ref().map(|_| "px4".to_string()),
         },
     };
     let config_path = run_dir.join("suite_config.toml");
@@ -165,11 +199,22 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         run_dir = %run_dir.display(),
         "starting the node suite"
     );
+    let recorder = match &args.record {
+        Some(dir) => Some(crate::bag_cmds::Recorder::start(
+            dir,
+            &config_path,
+            &run_dir,
+        )?),
+        None => None,
+    };
     let outcome = launch::run(
         &processes,
         &run_dir,
         Duration::from_secs_f64(args.timeout_s),
-    )?;
+    );
+    let recorded = recorder.map(crate::bag_cmds::Recorder::stop).transpose();
+    let outcome = outcome?;
+    recorded?;
     let summary: EpisodeSummary =
         serde_json::from_str(&outcome.main_stdout).with_context(|| {
             format!(

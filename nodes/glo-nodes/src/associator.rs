@@ -209,13 +209,21 @@ impl AssociationState {
 pub async fn run(model: Arc<Model>, topics: &Topics, node: &mut Node) -> Result<()> {
     let n = model.n_uavs();
     let eds_sub = dds::subscription::<EdPositions>(node, &topics.eds(), &qos::latched())?;
-    let gains_sub = dds::subscription::<GainMatrix>(node, &topics.gains(), &qos::step())?;
+    let gains_sub =
+        dds::subscription::<GainMatrix>(node, &topics.gains(), &qos::step(model.steps()))?;
     let pose_subs = (0..n)
-        .map(|u| dds::subscription::<PoseStamped>(node, &topics.pose(u), &qos::step()))
+        .map(|u| dds::subscription::<PoseStamped>(node, &topics.pose(u), &qos::step(model.steps())))
         .collect::<Result<Vec<_>>>()?;
-    let assoc_pub = dds::publisher::<Association>(node, &topics.association(), &qos::step())?;
+    let assoc_pub =
+        dds::publisher::<Association>(node, &topics.association(), &qos::step(model.steps()))?;
     let cell_pubs = (0..n)
-        .map(|u| dds::publisher::<AssociatedEds>(node, &topics.associated_eds(u), &qos::step()))
+        .map(|u| {
+            dds::publisher::<AssociatedEds>(
+                node,
+                &topics.associated_eds(u),
+                &qos::step(model.steps()),
+            )
+        })
         .collect::<Result<Vec<_>>>()?;
     let mut streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
         Box::pin(eds_sub.async_stream().map(|r| match r {

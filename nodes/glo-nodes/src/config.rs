@@ -186,6 +186,10 @@ pub struct SuiteFile {
     pub loopback: Option<bool>,
     pub realtime: Option<bool>,
     pub step_timeout_s: Option<f64>,
+    /// sim_node: play each UAV's autopilot over MAVLink at this URL (port + N for UAV N).
+    pub mavlink_vehicle: Option<String>,
+    /// MAVLink 2 signing key file of both ends.
+    pub mavlink_signing_key: Option<PathBuf>,
 }
 
 /// The config file's `[gateway]` table.
@@ -194,6 +198,11 @@ pub struct SuiteFile {
 pub struct GatewayFile {
     pub policy: Option<String>,
     pub onnx_backend: Option<String>,
+    /// The autopilot link of UAV 0 (UAV N: port + N for UDP, + 10 N for TCP, as PX4 and
+    /// ArduPilot SITL number their instances).
+    pub mavlink: Option<String>,
+    /// px4 or ardupilot.
+    pub autopilot: Option<String>,
 }
 
 /// A node config file.
@@ -217,6 +226,11 @@ impl ConfigFile {
         if let Some(s) = &c.suite.scenario {
             if s.is_relative() {
                 c.suite.scenario = Some(dir.join(s));
+            }
+        }
+        if let Some(k) = &c.suite.mavlink_signing_key {
+            if k.is_relative() {
+                c.suite.mavlink_signing_key = Some(dir.join(k));
             }
         }
         if let Some(p) = &c.gateway.policy {
@@ -310,5 +324,40 @@ impl Resolved {
                 .map_err(|e| anyhow::anyhow!("config [gateway] onnx_backend: {e}")),
             None => Ok(BackendChoice::Auto),
         }
+    }
+}
+
+/// The MAVLink URL of UAV `n` from the one of UAV 0: the port plus N for UDP (PX4 SITL instance
+/// i: 14540 + i), plus 10 N for TCP (ArduPilot SITL instance i: 5760 + 10 i).
+pub fn mavlink_url_for(base: &str, n: usize) -> Result<String> {
+    let (head, port) = base
+        .rsplit_once(':')
+        .with_context(|| format!("MAVLink URL `{base}` has no :PORT"))?;
+    let port: u16 = port
+        .parse()
+        .with_context(|| format!("MAVLink URL `{base}`: `{port}` is no port"))?;
+    let step = if base.starts_with("tcp") { 10 } else { 1 };
+    let p = u32::from(port) + (step * n) as u32;
+    let p = u16::try_from(p)
+        .with_context(|| format!("MAVLink URL `{base}` + UAV {n}: port {p} > 65535"))?;
+    Ok(format!("{head}:{p}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mavlink_ports_follow_the_sitl_numbering() {
+        assert_eq!(
+            mavlink_url_for("udpin:0.0.0.0:14540", 3).unwrap(),
+            "udpin:0.0.0.0:14543"
+        );
+        assert_eq!(
+            mavlink_url_for("tcpout:127.0.0.1:5760", 2).unwrap(),
+            "tcpout:127.0.0.1:5780"
+        );
+        assert!(mavlink_url_for("udpin:0.0.0.0", 0).is_err());
+        assert!(mavlink_url_for("udpin:0.0.0.0:65535", 1).is_err());
     }
 }

@@ -64,6 +64,7 @@ pub struct Gateway {
     power: BTreeMap<u32, f64>,
     cells: BTreeMap<u32, AssociatedEds>,
     last_acted: Option<u32>,
+    last_pos: Vector2<f64>,
 }
 
 impl Gateway {
@@ -88,6 +89,7 @@ impl Gateway {
             power: BTreeMap::new(),
             cells: BTreeMap::new(),
             last_acted: None,
+            last_pos: Vector2::zeros(),
         }
     }
 
@@ -187,6 +189,7 @@ impl Gateway {
             .collect();
         let cell = &self.cells[&step];
         let pos = poses[u];
+        self.last_pos = pos;
         let eds = cell
             .positions
             .iter()
@@ -235,6 +238,11 @@ impl Gateway {
         self.agent.name()
     }
 
+    /// The UAV's position at the last step it acted on.
+    pub fn last_position(&self) -> Vector2<f64> {
+        self.last_pos
+    }
+
     /// The last observation o_u[t] the gateway built.
     pub fn observation(&self) -> &[f32] {
         &self.obs
@@ -248,25 +256,40 @@ enum Incoming {
     ReadError(String, String),
 }
 
-/// Runs gateway `uav` on `node` until SIGINT/SIGTERM.
+/// The gateway's autopilot link and how it is used.
+pub struct AutopilotLink {
+    pub companion: crate::companion::Companion,
+    /// Observe the autopilot's LOCAL_POSITION_NED as the UAV's own position.
+    pub pose_from_autopilot: bool,
+}
+
+/// Runs gateway `uav` on `node` until SIGINT/SIGTERM; with `link`, every setpoint also goes to
+/// the UAV's autopilot over MAVLink.
 pub async fn run(
     model: Arc<Model>,
     topics: &Topics,
     node: &mut Node,
     uav: usize,
     agent: Box<dyn AgentPolicy>,
+    link: Option<AutopilotLink>,
 ) -> Result<()> {
     let n = model.n_uavs();
     let dt = model.scenario.dt();
     let h = model.scenario.uav.altitude_m;
     let pose_subs = (0..n)
-        .map(|w| dds::subscription::<PoseStamped>(node, &topics.pose(w), &qos::step()))
+        .map(|w| dds::subscription::<PoseStamped>(node, &topics.pose(w), &qos::step(model.steps())))
         .collect::<Result<Vec<_>>>()?;
-    let status_sub = dds::subscription::<UavStatus>(node, &topics.status(uav), &qos::step())?;
-    let cell_sub =
-        dds::subscription::<AssociatedEds>(node, &topics.associated_eds(uav), &qos::step())?;
-    let sp_pub = dds::publisher::<PoseStamped>(node, &topics.setpoint(uav), &qos::step())?;
-    let lora_pub = dds::publisher::<LoraConfig>(node, &topics.lora_config(uav), &qos::step())?;
+    let status_sub =
+        dds::subscription::<UavStatus>(node, &topics.status(uav), &qos::step(model.steps()))?;
+    let cell_sub = dds::subscription::<AssociatedEds>(
+        node,
+        &topics.associated_eds(uav),
+        &qos::step(model.steps()),
+    )?;
+    let sp_pub =
+        dds::publisher::<PoseStamped>(node, &topics.setpoint(uav), &qos::step(model.steps()))?;
+    let lora_pub =
+        dds::publisher::<LoraConfig>(node, &topics.lora_config(uav), &qos::step(model.steps()))?;
     let mut streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
         Box::pin(status_sub.async_stream().map(|r| match r {
             Ok((m, _)) => Incoming::Status(m),
@@ -293,8 +316,23 @@ pub async fn run(
             m = incoming.next() => m.ok_or_else(|| anyhow!("subscriptions closed"))?,
             _ = &mut shutdown => break,
         };
+        if let Some(l) = &link {
+            if let crate::companion::Phase::Failed(why) = l.companion.phase() {
+                anyhow::bail!("UAV {uav}'s autopilot link failed: {why}");
+            }
+        }
         let r = match msg {
-            Incoming::Pose(w, m) => gw.on_pose(w, &m),
+            Incoming::Pose(w, mut m) => {
+                if let Some(p) = link
+                    .as_ref()
+                    .filter(|l| l.pose_from_autopilot && w == uav)
+                    .and_then(|l| l.companion.position())
+                {
+                    m.pose.position.x = p[0];
+                    m.pose.position.y = p[1];
+                }
+                gw.on_pose(w, &m)
+            }
             Incoming::Status(m) => gw.on_status(&m),
             Incoming::Cell(m) => gw.on_cell(m),
             Incoming::ReadError(topic, e) => {
@@ -307,6 +345,16 @@ pub async fn run(
         }
         while let Some(c) = gw.poll() {
             let t = c.step as usize;
+            if let Some(l) = &link {
+                let pos = gw.last_position();
+                let v = (c.setpoint - pos) / dt;
+                l.companion.set_setpoint(
+                    [c.setpoint.x, c.setpoint.y, h],
+                    c.yaw,
+                    Some([v.x, v.y, 0.0]),
+                    (t as f64 * dt * 1000.0).round() as u32,
+                );
+            }
             lora_pub
                 .async_publish(LoraConfig {
                     header: wire::header(t, dt, ""),
@@ -328,6 +376,16 @@ pub async fn run(
                 "commanded"
             );
         }
+    }
+    if let Some(l) = link {
+        let (c, sent) = l.companion.stop();
+        tracing::info!(
+            uav,
+            setpoints_sent = sent,
+            frames_in = c.frames,
+            refused = c.refused(),
+            "autopilot link closed"
+        );
     }
     tracing::info!(uav, "gateway stopped");
     Ok(())

@@ -6,12 +6,15 @@
 //! `ObservationLayout::write` and flies the model's moves.
 
 pub mod associator;
+pub mod companion;
 pub mod config;
 pub mod dds;
 pub mod gateway;
 pub mod launch;
 pub mod logging;
+pub mod mavlink_link;
 pub mod qos;
 pub mod sim;
 pub mod topics;
+pub mod vehicle;
 pub mod wire;

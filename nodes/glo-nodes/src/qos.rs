@@ -3,19 +3,24 @@
 //! - **latched** (`/eds`): reliable, transient local, keep last 1. Sent once; every late joiner
 //!   (a gateway that restarts, `ros2 topic echo`, a recorder) still gets the ED layout.
 //! - **step** (poses, status, gains, association, associated EDs, setpoints, LoRa configs,
-//!   metrics): reliable, transient local, keep last 10. Lock step needs every sample of a step
-//!   delivered (reliable), and a node that joins or matches late must still get the step that is
-//!   waiting on it (transient local), or the suite would deadlock at start-up. Depth 10 covers a
-//!   slow reader (a recorder) in real-time mode; in lock step at most one step is in flight.
-//!   Volatile ROS 2 subscribers (the `ros2 topic echo` default) match these writers.
+//!   metrics): reliable, transient local, keep last T + 1 (one whole mission). Lock step needs
+//!   every sample of a step delivered (reliable), and a node that joins or matches late must
+//!   still get the step that is waiting on it (transient local), or the suite would deadlock at
+//!   start-up. Keeping the whole mission lets a recorder (or `ros2 topic echo
+//!   --qos-durability transient_local`) that matches late still get every step from t = 0.
+//!   Nodes act on the newest complete step only, so the history never makes them act on stale
+//!   data. Volatile ROS 2 subscribers (the `ros2 topic echo` default) match these writers.
 //! - **clock** (`/clock`): best effort, volatile, keep last 1, as rclcpp's `ClockQoS`: only the
 //!   newest time matters.
 
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::QosProfile;
 
-/// Depth of the step topics' history.
-pub const STEP_DEPTH: usize = 10;
+/// Depth of the step topics' history for a mission of `steps` steps: T + 1 samples (steps
+/// 0..=T), at least 10 and at most 100,000.
+pub fn step_depth(steps: usize) -> usize {
+    (steps + 1).clamp(10, 100_000)
+}
 
 /// `/eds`: reliable, transient local, keep last 1.
 pub fn latched() -> QosProfile {
@@ -25,12 +30,15 @@ pub fn latched() -> QosProfile {
         .history(History::KeepLast { depth: 1 })
 }
 
-/// Per-step topics: reliable, transient local, keep last `STEP_DEPTH`.
-pub fn step() -> QosProfile {
+/// Per-step topics of a mission of `steps` steps: reliable, transient local, keep last
+/// `step_depth(steps)`.
+pub fn step(steps: usize) -> QosProfile {
     QosProfile::publisher_default()
         .reliability_reliable(WhenFull::DEFAULT)
         .durability(Durability::TransientLocal)
-        .history(History::KeepLast { depth: STEP_DEPTH })
+        .history(History::KeepLast {
+            depth: step_depth(steps),
+        })
 }
 
 /// `/clock`: best effort, volatile, keep last 1.

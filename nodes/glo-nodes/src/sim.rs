@@ -41,6 +41,9 @@ pub struct SimOptions {
     pub linger: Duration,
     /// Write the per-step latencies (JSON) here.
     pub latency_out: Option<PathBuf>,
+    /// Play each UAV's autopilot over MAVLink: UAV N's vehicle link URL and the signing key.
+    /// The setpoints then come over MAVLink instead of /uavN/setpoint.
+    pub vehicles: Option<(Vec<String>, Option<[u8; 32]>)>,
 }
 
 impl Default for SimOptions {
@@ -50,6 +53,7 @@ impl Default for SimOptions {
             step_timeout: Duration::from_secs(30),
             linger: Duration::from_millis(500),
             latency_out: None,
+            vehicles: None,
         }
     }
 }
@@ -262,32 +266,65 @@ pub async fn run(
     let eds_pub = dds::publisher::<EdPositions>(node, &topics.eds(), &qos::latched())?;
     let pubs = Publishers {
         clock: dds::publisher(node, &topics.clock(), &qos::clock())?,
-        gains: dds::publisher(node, &topics.gains(), &qos::step())?,
-        metrics: dds::publisher(node, &topics.metrics(), &qos::step())?,
+        gains: dds::publisher(node, &topics.gains(), &qos::step(model.steps()))?,
+        metrics: dds::publisher(node, &topics.metrics(), &qos::step(model.steps()))?,
         pose: (0..n)
-            .map(|u| dds::publisher(node, &topics.pose(u), &qos::step()))
+            .map(|u| dds::publisher(node, &topics.pose(u), &qos::step(model.steps())))
             .collect::<Result<_>>()?,
         status: (0..n)
-            .map(|u| dds::publisher(node, &topics.status(u), &qos::step()))
+            .map(|u| dds::publisher(node, &topics.status(u), &qos::step(model.steps())))
             .collect::<Result<_>>()?,
     };
-    let assoc_sub = dds::subscription::<Association>(node, &topics.association(), &qos::step())?;
+    let assoc_sub =
+        dds::subscription::<Association>(node, &topics.association(), &qos::step(model.steps()))?;
     let sp_subs = (0..n)
-        .map(|u| dds::subscription::<PoseStamped>(node, &topics.setpoint(u), &qos::step()))
+        .map(|u| {
+            dds::subscription::<PoseStamped>(node, &topics.setpoint(u), &qos::step(model.steps()))
+        })
         .collect::<Result<Vec<_>>>()?;
     let lora_subs = (0..n)
-        .map(|u| dds::subscription::<LoraConfig>(node, &topics.lora_config(u), &qos::step()))
+        .map(|u| {
+            dds::subscription::<LoraConfig>(node, &topics.lora_config(u), &qos::step(model.steps()))
+        })
         .collect::<Result<Vec<_>>>()?;
     let mut streams: Vec<Inbound<'_>> = Vec::new();
     streams.push(Box::pin(assoc_sub.async_stream().map(|r| match r {
         Ok((m, _)) => Incoming::Association(m),
         Err(e) => Incoming::ReadError("association".into(), format!("{e:?}")),
     })));
-    for (u, s) in sp_subs.iter().enumerate() {
-        streams.push(Box::pin(s.async_stream().map(move |r| match r {
-            Ok((m, _)) => Incoming::Setpoint(u, m),
-            Err(e) => Incoming::ReadError(format!("uav{u}/setpoint"), format!("{e:?}")),
-        })));
+    let h = sc.uav.altitude_m;
+    let mut vehicles = Vec::new();
+    if let Some((urls, key)) = &opts.vehicles {
+        let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+        for (u, url) in urls.iter().enumerate() {
+            let start = model.starts[u];
+            let v =
+                crate::vehicle::Vehicle::start(u, url, [start.x, start.y, 0.0], *key, tx.clone())?;
+            v.report([start.x, start.y, h], 0);
+            vehicles.push(v);
+        }
+        tracing::info!(
+            vehicles = urls.len(),
+            signed = key.is_some(),
+            "playing the UAVs' autopilots over MAVLink"
+        );
+        let step_ms = dt * 1000.0;
+        streams.push(Box::pin(
+            futures::stream::poll_fn(move |cx| rx.poll_recv(cx)).map(
+                move |a: crate::vehicle::Accepted| {
+                    let step = (f64::from(a.time_boot_ms) / step_ms).round() as usize;
+                    let p = Vector2::new(a.enu[0], a.enu[1]);
+                    Incoming::Setpoint(a.uav, wire::pose_stamped(&p, a.enu[2], 0.0, step, dt))
+                },
+            ),
+        ));
+    } else {
+        for (u, s) in sp_subs.iter().enumerate() {
+            streams.push(Box::pin(s.async_stream().map(move |r| match r {
+                Ok((m, _)) => Incoming::Setpoint(u, m),
+                Err(e) => Incoming::ReadError(format!("uav{u}/setpoint"), format!("{e:?}")),
+            })));
+        }
     }
     for (u, s) in lora_subs.iter().enumerate() {
         streams.push(Box::pin(s.async_stream().map(move |r| match r {
@@ -406,6 +443,10 @@ pub async fn run(
                 yaw[u] = d.y.atan2(d.x);
             }
         }
+        for (u, v) in vehicles.iter().enumerate() {
+            let p = env.positions()[u];
+            v.report([p.x, p.y, h], ((t + 1) as f64 * dt * 1000.0).round() as u32);
+        }
         publish_metrics(&env, &pubs, dt).await?;
     }
     publish_state(&model, &env, &pubs, &yaw, model.steps()).await?;
@@ -434,6 +475,17 @@ pub async fn run(
             .with_context(|| format!("writing {}", path.display()))?;
     }
     tokio::time::sleep(opts.linger).await;
+    for v in vehicles {
+        let (c, refused) = v.stop();
+        if c.refused() > 0 || refused > 0 {
+            tracing::warn!(
+                refused_frames = c.refused(),
+                garbage_bytes = c.garbage_bytes,
+                refused_setpoints = refused,
+                "a vehicle link refused input"
+            );
+        }
+    }
     Ok(MissionReport {
         summary,
         uavs: n,

@@ -6,9 +6,12 @@ use anyhow::{bail, Result};
 use clap::Parser;
 use glo_model::policy::builtin_agent;
 use glo_model::{AgentPolicy, Model};
+use glo_nodes::companion::{Companion, CompanionConfig};
+use glo_nodes::config::mavlink_url_for;
 use glo_nodes::config::{NodeArgs, PolicyArg};
+use glo_nodes::gateway::AutopilotLink;
 use glo_nodes::topics::Topics;
-use glo_nodes::{dds, gateway, logging};
+use glo_nodes::{dds, gateway, logging, mavlink_link};
 use glo_policy::{BackendChoice, OnnxPolicy};
 
 #[derive(Parser)]
@@ -41,6 +44,34 @@ struct Cli {
     /// ONNX backend: auto (ONNX Runtime when its library is found, else tract), ort, tract.
     #[arg(long)]
     onnx_backend: Option<BackendChoice>,
+    /// Also stream the setpoints to this UAV's autopilot over MAVLink 2, as a companion
+    /// computer: udpin:0.0.0.0:14540 (PX4 SITL instance N sends to 14540 + N), udpout:HOST:PORT,
+    /// tcpout:127.0.0.1:5760 (ArduPilot SITL instance N serves 5760 + 10 N). Used as given; the
+    /// config file's [gateway] mavlink is UAV 0's and is offset by N.
+    #[arg(long, value_name = "URL")]
+    mavlink: Option<String>,
+    /// The autopilot's flight stack, for its mode handshake: px4 (OFFBOARD, arm) or ardupilot
+    /// (GUIDED, arm, take-off to H).
+    #[arg(long, value_name = "px4|ardupilot")]
+    autopilot: Option<mavlink_link::Autopilot>,
+    /// SET_POSITION_TARGET_LOCAL_NED stream rate, Hz (at least 2).
+    #[arg(long, value_name = "HZ", default_value_t = 10.0)]
+    mavlink_rate_hz: f64,
+    /// The autopilot's local origin in the map frame, `X,Y,Z` metres (default: the UAV's start
+    /// position on the ground, where a PX4 sets its origin).
+    #[arg(long, value_name = "X,Y,Z", value_delimiter = ',', num_args = 3)]
+    mavlink_origin: Option<Vec<f64>>,
+    /// MAVLink 2 signing key file (64 hex digits, or a passphrase whose SHA-256 is the key):
+    /// outgoing messages are signed, unsigned or wrongly signed incoming ones refused.
+    #[arg(long, value_name = "FILE")]
+    mavlink_signing_key: Option<std::path::PathBuf>,
+    /// Where the UAV's own position in the observation comes from: dds (/uavN/pose) or mavlink
+    /// (the autopilot's LOCAL_POSITION_NED, closing the loop through the flight stack).
+    #[arg(long, value_name = "dds|mavlink", default_value = "dds")]
+    pose_source: String,
+    /// Send the move's velocity as feed-forward (type_mask 2496) with the position.
+    #[arg(long)]
+    velocity_feed_forward: bool,
 }
 
 fn main() -> Result<()> {
@@ -76,13 +107,65 @@ fn main() -> Result<()> {
             a
         }
     };
+    let url = match (&cli.mavlink, &r.file.gateway.mavlink) {
+        (Some(u), _) => Some(u.clone()),
+        (None, Some(base)) => Some(mavlink_url_for(base, cli.uav)?),
+        _ => None,
+    };
+    if !matches!(cli.pose_source.as_str(), "dds" | "mavlink") {
+        bail!("--pose-source `{}`: use dds or mavlink", cli.pose_source);
+    }
+    if cli.pose_source == "mavlink" && url.is_none() {
+        bail!("--pose-source mavlink needs --mavlink URL");
+    }
+    let link = match url {
+        Some(url) => {
+            let autopilot = match (cli.autopilot, &r.file.gateway.autopilot) {
+                (Some(a), _) => a,
+                (None, Some(s)) => s
+                    .parse()
+                    .map_err(|e: String| anyhow::anyhow!("config [gateway] autopilot: {e}"))?,
+                (None, None) => mavlink_link::Autopilot::Px4,
+            };
+            let start = model.starts[cli.uav];
+            let origin = match &cli.mavlink_origin {
+                Some(o) => [o[0], o[1], o[2]],
+                None => [start.x, start.y, 0.0],
+            };
+            let key_file = cli
+                .mavlink_signing_key
+                .clone()
+                .or_else(|| r.file.suite.mavlink_signing_key.clone());
+            let key = key_file
+                .as_deref()
+                .map(mavlink_link::read_signing_key)
+                .transpose()?;
+            let system_id = u8::try_from(cli.uav + 1)
+                .map_err(|_| anyhow::anyhow!("UAV {}: MAVLink system ids stop at 255", cli.uav))?;
+            tracing::info!(uav = cli.uav, %url, ?autopilot, system_id, signed = key.is_some(), "MAVLink link");
+            Some(AutopilotLink {
+                companion: Companion::start(CompanionConfig {
+                    url,
+                    autopilot,
+                    system_id,
+                    rate_hz: cli.mavlink_rate_hz,
+                    origin,
+                    key,
+                    takeoff_alt_m: model.scenario.uav.altitude_m,
+                    velocity_feed_forward: cli.velocity_feed_forward,
+                })?,
+                pose_from_autopilot: cli.pose_source == "mavlink",
+            })
+        }
+        None => None,
+    };
     let topics = Topics::new(&r.namespace)?;
     dds::run_node(
         r.domain_id,
         r.loopback,
         &topics.uav_namespace(cli.uav),
         "gateway",
-        async |node| gateway::run(model, &topics, node, cli.uav, agent).await,
+        async |node| gateway::run(model, &topics, node, cli.uav, agent, link).await,
     )?;
     if let Some(p) = onnx {
         if p.failures() > 0 {

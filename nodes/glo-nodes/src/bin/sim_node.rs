@@ -42,6 +42,14 @@ struct Cli {
     /// Write each step's latency (gains out -> last answer in), microseconds, as JSON.
     #[arg(long, value_name = "FILE.json")]
     latency_out: Option<PathBuf>,
+    /// Play each UAV's autopilot over MAVLink as PX4 does (see glo_nodes::vehicle): UAV N's
+    /// link at this URL with the port + N, e.g. udpout:127.0.0.1:14540 towards gateways on
+    /// udpin:0.0.0.0:14540 + N. The setpoints then come over MAVLink, not /uavN/setpoint.
+    #[arg(long, value_name = "URL")]
+    mavlink_vehicle: Option<String>,
+    /// MAVLink 2 signing key file of the vehicles (64 hex digits or a passphrase).
+    #[arg(long, value_name = "FILE")]
+    mavlink_signing_key: Option<PathBuf>,
     /// Also write the summary JSON to this file.
     #[arg(long, value_name = "FILE.json")]
     summary_out: Option<PathBuf>,
@@ -66,6 +74,21 @@ fn main() -> Result<()> {
         step_timeout: Duration::from_secs_f64(timeout),
         linger: Duration::from_secs_f64(cli.linger_s),
         latency_out: cli.latency_out,
+        vehicles: match cli.mavlink_vehicle.or(r.file.suite.mavlink_vehicle.clone()) {
+            Some(base) => {
+                let key = cli
+                    .mavlink_signing_key
+                    .or(r.file.suite.mavlink_signing_key.clone())
+                    .as_deref()
+                    .map(glo_nodes::mavlink_link::read_signing_key)
+                    .transpose()?;
+                let urls = (0..model.n_uavs())
+                    .map(|u| glo_nodes::config::mavlink_url_for(&base, u))
+                    .collect::<Result<Vec<_>>>()?;
+                Some((urls, key))
+            }
+            None => None,
+        },
     };
     let topics = Topics::new(&r.namespace)?;
     let report = dds::run_node(

@@ -1,0 +1,588 @@
+//! The paper's Fig. 6 for any mission, as PNG files: the UAVs' 2-D trajectories over the EDs
+//! with the charging station (CS), a 3-D view of the UAVs, the EDs and the association links at
+//! one step, and the number of EDs connected to each UAV over time with the quota line
+//! (`association.quota`, Lambda_max).
+//!
+//! The mission comes from a bag (`/eds`, `/uavN/pose`, `/association`, `/metrics`; the scenario
+//! from metadata.yaml's `custom_data` `glo.scenario`, which `glo record` writes) or from a
+//! `glo episode --trace` file (its header and steps). Text uses DejaVu Sans, embedded (crate
+//! `dejavu`), so no system font is needed.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use glo_model::episode::{TraceHeader, TraceStep};
+use glo_model::Scenario;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+use crate::bag::Bag;
+use crate::types::{Decoded, MsgType};
+
+/// One step of a mission as the plots need it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepView {
+    pub t: usize,
+    /// Each UAV's horizontal position (where the step's association was computed).
+    pub positions: Vec<[f64; 2]>,
+    /// The UAV of each ED, -1 for none (empty when unknown).
+    pub uav_of_ed: Vec<i32>,
+    /// EDs connected to each UAV.
+    pub connected: Vec<usize>,
+}
+
+/// A mission to plot.
+#[derive(Debug, Clone)]
+pub struct MissionView {
+    pub scenario: Scenario,
+    pub eds: Vec<[f64; 2]>,
+    pub steps: Vec<StepView>,
+    /// Where the UAVs ended (the positions after the last step), when known.
+    pub final_positions: Option<Vec<[f64; 2]>>,
+    /// What the mission was read from, for captions.
+    pub source: String,
+}
+
+impl MissionView {
+    pub fn n_uavs(&self) -> usize {
+        self.steps.first().map_or(0, |s| s.positions.len())
+    }
+
+    /// Reads a `glo episode --trace` file (episode `episode` of it).
+    pub fn from_trace(path: &Path, episode: u64) -> Result<MissionView> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty());
+        let (_, first) = lines
+            .next()
+            .with_context(|| format!("{} is empty (expected a glo trace)", path.display()))?;
+        let header: TraceHeader = serde_json::from_str(first).with_context(|| {
+            format!(
+                "{} line 1 is no trace header {{\"eds\", \"cs\", \"scenario\"}}",
+                path.display()
+            )
+        })?;
+        let mut steps = Vec::new();
+        for (i, line) in lines {
+            let s: TraceStep = serde_json::from_str(line)
+                .with_context(|| format!("{} line {} is no trace step", path.display(), i + 1))?;
+            if s.episode != episode {
+                continue;
+            }
+            let v = header.eds.len();
+            let mut uav_of_ed = vec![-1; v];
+            for (u, uav) in s.uav.iter().enumerate() {
+                for &e in &uav.associated {
+                    if e >= v {
+                        bail!(
+                            "{} line {}: UAV {u} is associated with ED {e}, but there are {v} EDs",
+                            path.display(),
+                            i + 1
+                        );
+                    }
+                    uav_of_ed[e] = u as i32;
+                }
+            }
+            steps.push(StepView {
+                t: s.t,
+                positions: s.uav.iter().map(|u| [u.x, u.y]).collect(),
+                connected: s.uav.iter().map(|u| u.associated.len()).collect(),
+                uav_of_ed,
+            });
+        }
+        if steps.is_empty() {
+            bail!("{} has no step of episode {episode}", path.display());
+        }
+        Ok(MissionView {
+            scenario: header.scenario,
+            eds: header.eds,
+            steps,
+            final_positions: None,
+            source: path.display().to_string(),
+        })
+    }
+
+    /// Reads a recorded mission from a bag; `fallback` is the scenario when the bag carries
+    /// none (a bag not written by `glo record`).
+    pub fn from_bag(bag: &Bag, fallback: Option<Scenario>) -> Result<MissionView> {
+        let origin = bag
+            .dir
+            .clone()
+            .unwrap_or_else(|| bag.mcap.clone())
+            .display()
+            .to_string();
+        let scenario = match bag.custom("glo.scenario") {
+            Some(text) => {
+                Scenario::from_toml_str(text, &format!("{origin}: custom_data glo.scenario"))?
+            }
+            None => match fallback {
+                Some(s) => s,
+                None => bail!(
+                    "{origin} carries no scenario (custom_data glo.scenario); pass the scenario \
+                     flags of the mission"
+                ),
+            },
+        };
+        let decode = |topic: &str, want: MsgType| -> Result<Vec<Decoded>> {
+            let Some(ch) = bag.channel(topic) else {
+                return Ok(Vec::new());
+            };
+            if MsgType::from_ros_name(&ch.type_name) != Some(want) {
+                bail!(
+                    "{origin}: {topic} has type {}, expected {want}",
+                    ch.type_name
+                );
+            }
+            bag.messages_of(topic)
+                .enumerate()
+                .map(|(i, m)| {
+                    want.decode(&m.data)
+                        .with_context(|| format!("{origin}: message {i} of {topic}"))
+                })
+                .collect()
+        };
+        let eds = match decode("/eds", MsgType::EdPositions)?.into_iter().last() {
+            Some(Decoded::EdPositions(e)) => e.positions.iter().map(|p| [p.x, p.y]).collect(),
+            _ => bail!("{origin} has no /eds message (the ED layout)"),
+        };
+        let dt = scenario.dt();
+        // Poses by UAV, indexed by step (their stamps are t dt).
+        let mut poses: Vec<Vec<Option<[f64; 2]>>> = Vec::new();
+        for u in 0.. {
+            let topic = format!("/uav{u}/pose");
+            if bag.channel(&topic).is_none() {
+                break;
+            }
+            let mut by_step = Vec::new();
+            for d in decode(&topic, MsgType::PoseStamped)? {
+                if let Decoded::PoseStamped(p) = d {
+                    let Some(k) = glo_nodes::wire::step_of(&p.header.stamp, dt) else {
+                        bail!(
+                            "{origin}: a pose of {topic} is stamped {:?}, no step's time",
+                            p.header.stamp
+                        );
+                    };
+                    let k = k as usize;
+                    if by_step.len() <= k {
+                        by_step.resize(k + 1, None);
+                    }
+                    by_step[k] = Some([p.pose.position.x, p.pose.position.y]);
+                }
+            }
+            poses.push(by_step);
+        }
+        if poses.is_empty() {
+            bail!("{origin} has no /uav0/pose topic");
+        }
+        let mut assoc: Vec<Option<Vec<i32>>> = Vec::new();
+        for d in decode("/association", MsgType::Association)? {
+            if let Decoded::Association(a) = d {
+                let k = a.step as usize;
+                if assoc.len() <= k {
+                    assoc.resize(k + 1, None);
+                }
+                assoc[k] = Some(a.uav_of_ed);
+            }
+        }
+        let mut connected: Vec<Option<Vec<usize>>> = Vec::new();
+        for d in decode("/metrics", MsgType::StepMetrics)? {
+            if let Decoded::StepMetrics(m) = d {
+                let k = m.step as usize;
+                if connected.len() <= k {
+                    connected.resize(k + 1, None);
+                }
+                connected[k] = Some(m.associated.iter().map(|&a| a as usize).collect());
+            }
+        }
+        let n = poses.len();
+        let steps_flown = poses.iter().map(Vec::len).min().unwrap_or(0);
+        let mut steps = Vec::new();
+        for t in 0..steps_flown {
+            let positions: Option<Vec<[f64; 2]>> = poses.iter().map(|p| p[t]).collect();
+            let Some(positions) = positions else { continue };
+            let uav_of_ed = assoc.get(t).cloned().flatten().unwrap_or_default();
+            let conn = match connected.get(t).cloned().flatten() {
+                Some(c) => c,
+                None if !uav_of_ed.is_empty() => (0..n)
+                    .map(|u| uav_of_ed.iter().filter(|&&a| a == u as i32).count())
+                    .collect(),
+                None => continue,
+            };
+            steps.push(StepView {
+                t,
+                positions,
+                uav_of_ed,
+                connected: conn,
+            });
+        }
+        if steps.is_empty() {
+            bail!("{origin} has no step with every UAV's pose and its association or metrics");
+        }
+        let last = steps.last().expect("non-empty").t;
+        let final_positions = poses
+            .iter()
+            .map(|p| p.get(last + 1).copied().flatten())
+            .collect::<Option<Vec<_>>>();
+        Ok(MissionView {
+            scenario,
+            eds,
+            steps,
+            final_positions,
+            source: origin,
+        })
+    }
+
+    /// The step `t`, or the last one if the mission is shorter.
+    pub fn at(&self, t: usize) -> &StepView {
+        self.steps
+            .iter()
+            .find(|s| s.t == t)
+            .unwrap_or_else(|| self.steps.last().expect("a mission has steps"))
+    }
+}
+
+/// The PNG files `plot` writes.
+#[derive(Debug, Clone)]
+pub struct Plots {
+    pub trajectories: PathBuf,
+    pub links_3d: PathBuf,
+    pub connected: PathBuf,
+}
+
+const FONT: &str = "sans-serif";
+
+fn register_font() -> Result<()> {
+    static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *ONCE.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
+            && plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold()).is_ok()
+    });
+    if !ok {
+        bail!("the embedded DejaVu Sans font could not be loaded");
+    }
+    Ok(())
+}
+
+fn uav_color(u: usize) -> RGBColor {
+    const C: [RGBColor; 8] = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(23, 190, 207),
+    ];
+    C[u % C.len()]
+}
+
+fn err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> anyhow::Error + '_ {
+    move |e| anyhow::anyhow!("drawing {}: {e}", path.display())
+}
+
+/// Writes the three plots of `m` into `out` (created if missing), the 3-D view at step `at_step`.
+pub fn plot(m: &MissionView, out: &Path, at_step: usize) -> Result<Plots> {
+    register_font()?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let plots = Plots {
+        trajectories: out.join("trajectories.png"),
+        links_3d: out.join("links_3d.png"),
+        connected: out.join("connected_eds.png"),
+    };
+    {
+        let root = BitMapBackend::new(&plots.trajectories, (900, 860)).into_drawing_area();
+        trajectories(m, &root).map_err(err(&plots.trajectories))?;
+        root.present().map_err(err(&plots.trajectories))?;
+    }
+    {
+        let root = BitMapBackend::new(&plots.links_3d, (1000, 800)).into_drawing_area();
+        links_3d(m, &root, at_step).map_err(err(&plots.links_3d))?;
+        root.present().map_err(err(&plots.links_3d))?;
+    }
+    {
+        let root = BitMapBackend::new(&plots.connected, (1000, 560)).into_drawing_area();
+        connected(m, &root).map_err(err(&plots.connected))?;
+        root.present().map_err(err(&plots.connected))?;
+    }
+    Ok(plots)
+}
+
+type DrawResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
+fn caption(m: &MissionView) -> String {
+    format!(
+        "U = {}, V = {}, seed {}",
+        m.n_uavs(),
+        m.eds.len(),
+        m.scenario.seed
+    )
+}
+
+fn trajectories(m: &MissionView, root: &DrawingArea<BitMapBackend, Shift>) -> DrawResult {
+    root.fill(&WHITE)?;
+    let (xm, ym) = (m.scenario.area.x_max_m, m.scenario.area.y_max_m);
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!("UAV trajectories over the EDs ({})", caption(m)),
+            (FONT, 22),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0f64..xm, 0f64..ym)?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m, east)")
+        .y_desc("y (m, north)")
+        .label_style((FONT, 15))
+        .draw()?;
+    chart
+        .draw_series(
+            m.eds
+                .iter()
+                .map(|p| Circle::new((p[0], p[1]), 3, BLACK.mix(0.55).filled())),
+        )?
+        .label(format!("EDs ({})", m.eds.len()))
+        .legend(|(x, y)| Circle::new((x + 10, y), 3, BLACK.mix(0.55).filled()));
+    for u in 0..m.n_uavs() {
+        let c = uav_color(u);
+        let mut path: Vec<(f64, f64)> = m
+            .steps
+            .iter()
+            .map(|s| (s.positions[u][0], s.positions[u][1]))
+            .collect();
+        if let Some(f) = &m.final_positions {
+            path.push((f[u][0], f[u][1]));
+        }
+        chart
+            .draw_series(LineSeries::new(path.clone(), c.stroke_width(2)))?
+            .label(format!("UAV {u}"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        if let (Some(first), Some(last)) = (path.first(), path.last()) {
+            chart.draw_series([
+                TriangleMarker::new(*first, 9, c.filled()),
+                TriangleMarker::new(*last, 9, c.stroke_width(2)),
+            ])?;
+        }
+    }
+    let cs = m.scenario.uav.cs;
+    chart
+        .draw_series([Cross::new((cs[0], cs[1]), 10, RED.stroke_width(3))])?
+        .label("CS")
+        .legend(|(x, y)| Cross::new((x + 10, y), 6, RED.stroke_width(3)));
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 15))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()?;
+    Ok(())
+}
+
+fn links_3d(
+    m: &MissionView,
+    root: &DrawingArea<BitMapBackend, Shift>,
+    at_step: usize,
+) -> DrawResult {
+    root.fill(&WHITE)?;
+    let s = m.at(at_step);
+    let (xm, ym) = (m.scenario.area.x_max_m, m.scenario.area.y_max_m);
+    let h = m.scenario.uav.altitude_m;
+    let dt = m.scenario.dt();
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!(
+                "Association links at step {} (t = {:.1} s; {})",
+                s.t,
+                s.t as f64 * dt,
+                caption(m)
+            ),
+            (FONT, 22),
+        )
+        .margin(20)
+        .build_cartesian_3d(0f64..xm, 0f64..(h * 1.2), 0f64..ym)?;
+    chart.with_projection(|mut p| {
+        p.yaw = 0.6;
+        p.pitch = 0.35;
+        p.scale = 0.85;
+        p.into_matrix()
+    });
+    chart
+        .configure_axes()
+        .label_style((FONT, 13))
+        .light_grid_style(BLACK.mix(0.12))
+        .max_light_lines(3)
+        .draw()?;
+    // Links first, so the markers sit on top.
+    for (e, p) in m.eds.iter().enumerate() {
+        if let Some(&u) = s.uav_of_ed.get(e) {
+            if u >= 0 && (u as usize) < s.positions.len() {
+                let q = s.positions[u as usize];
+                chart.draw_series(LineSeries::new(
+                    [(p[0], 0.0, p[1]), (q[0], h, q[1])],
+                    uav_color(u as usize).mix(0.55).stroke_width(1),
+                ))?;
+            }
+        }
+    }
+    chart
+        .draw_series(m.eds.iter().enumerate().map(|(e, p)| {
+            let c = match s.uav_of_ed.get(e) {
+                Some(&u) if u >= 0 => uav_color(u as usize).filled(),
+                _ => BLACK.mix(0.4).filled(),
+            };
+            Circle::new((p[0], 0.0, p[1]), 3, c)
+        }))?
+        .label("EDs (coloured by their UAV; grey: none)")
+        .legend(|(x, y)| Circle::new((x + 10, y), 3, BLACK.mix(0.4).filled()));
+    for u in 0..s.positions.len() {
+        let c = uav_color(u);
+        let path: Vec<(f64, f64, f64)> = m
+            .steps
+            .iter()
+            .take_while(|k| k.t <= s.t)
+            .map(|k| (k.positions[u][0], h, k.positions[u][1]))
+            .collect();
+        chart.draw_series(LineSeries::new(path, c.mix(0.5).stroke_width(1)))?;
+        let q = s.positions[u];
+        chart
+            .draw_series([Circle::new((q[0], h, q[1]), 7, c.filled())])?
+            .label(format!(
+                "UAV {u}: {} EDs",
+                s.connected.get(u).copied().unwrap_or(0)
+            ))
+            .legend(move |(x, y)| Circle::new((x + 10, y), 6, c.filled()));
+    }
+    root.draw(&Text::new(
+        format!("axes in m: east (front left), north (front right), altitude (up; UAVs at {h} m)"),
+        (20, 775),
+        (FONT, 15),
+    ))?;
+    let cs = m.scenario.uav.cs;
+    chart
+        .draw_series([Cross::new((cs[0], 0.0, cs[1]), 9, RED.stroke_width(3))])?
+        .label("CS")
+        .legend(|(x, y)| Cross::new((x + 10, y), 6, RED.stroke_width(3)));
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 15))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()?;
+    Ok(())
+}
+
+fn connected(m: &MissionView, root: &DrawingArea<BitMapBackend, Shift>) -> DrawResult {
+    root.fill(&WHITE)?;
+    let dt = m.scenario.dt();
+    let quota = m.scenario.association.quota as f64;
+    let t_end = m.steps.last().map_or(1.0, |s| (s.t + 1) as f64 * dt);
+    let y_max = m
+        .steps
+        .iter()
+        .flat_map(|s| s.connected.iter().copied())
+        .max()
+        .unwrap_or(0)
+        .max(m.scenario.association.quota) as f64
+        * 1.15
+        + 1.0;
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!("EDs connected to each UAV ({})", caption(m)),
+            (FONT, 22),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0f64..t_end, 0f64..y_max)?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("connected EDs")
+        .label_style((FONT, 15))
+        .draw()?;
+    for u in 0..m.n_uavs() {
+        let c = uav_color(u);
+        chart
+            .draw_series(LineSeries::new(
+                m.steps
+                    .iter()
+                    .map(|s| (s.t as f64 * dt, s.connected[u] as f64)),
+                c.stroke_width(2),
+            ))?
+            .label(format!("UAV {u}"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .draw_series(DashedLineSeries::new(
+            [(0.0, quota), (t_end, quota)],
+            8,
+            5,
+            RED.stroke_width(2),
+        ))?
+        .label(format!(
+            "quota Lambda_max = {}",
+            m.scenario.association.quota
+        ))
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 15))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+
+    #[test]
+    fn a_trace_plots_to_three_pngs() {
+        let sc = Scenario::default()
+            .with_overrides(&["time.steps=20", "time.t_total_s=10"])
+            .unwrap();
+        let model = Arc::new(glo_model::Model::new(sc).unwrap());
+        let mut env = glo_model::Env::new(Arc::clone(&model), 0);
+        let mut agents: Vec<_> = (0..model.n_uavs())
+            .map(|u| {
+                glo_model::policy::builtin_agent(glo_model::BuiltinPolicy::Heuristic, &model, 0, u)
+            })
+            .collect();
+        let tmp = tempfile::tempdir().unwrap();
+        let trace = tmp.path().join("t.jsonl");
+        let mut text = serde_json::to_string(&TraceHeader::of(&env)).unwrap() + "\n";
+        glo_model::episode::run_episode(&mut env, &mut agents, 0, |e| {
+            text += &(serde_json::to_string(&TraceStep::of(e)).unwrap() + "\n");
+        })
+        .unwrap();
+        std::fs::write(&trace, text).unwrap();
+        let m = MissionView::from_trace(&trace, 0).unwrap();
+        assert_eq!((m.steps.len(), m.n_uavs(), m.eds.len()), (20, 2, 50));
+        let s = m.at(5);
+        assert_eq!(s.t, 5);
+        // Connected counts agree with the per-ED association.
+        for u in 0..2 {
+            assert_eq!(
+                s.connected[u],
+                s.uav_of_ed.iter().filter(|&&a| a == u as i32).count()
+            );
+        }
+        let p = plot(&m, &tmp.path().join("out"), 5).unwrap();
+        for f in [p.trajectories, p.links_3d, p.connected] {
+            let b = std::fs::read(&f).unwrap();
+            assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{}", f.display());
+        }
+        assert!(MissionView::from_trace(&trace, 3).is_err());
+    }
+}

@@ -1,0 +1,384 @@
+//! The gateway's MAVLink side, as a companion computer: HEARTBEAT at 1 Hz as
+//! MAV_TYPE_ONBOARD_CONTROLLER, the latest setpoint streamed as SET_POSITION_TARGET_LOCAL_NED at
+//! a fixed rate (and at once when it changes), the mode handshake of the autopilot, and the
+//! autopilot's LOCAL_POSITION_NED read back. It runs on its own thread; the gateway's async loop
+//! talks to it through `Companion`.
+//!
+//! Handshakes (each command retried at most `MAX_TRIES` times, 1 s apart, until COMMAND_ACK
+//! says ACCEPTED; a refusal or silence is logged and, after the last try, fails the link):
+//! - PX4: stream setpoints for more than 1 s first (PX4 refuses OFFBOARD otherwise), then
+//!   MAV_CMD_DO_SET_MODE (176) to OFFBOARD (custom main mode 6), then MAV_CMD_COMPONENT_ARM_DISARM
+//!   (400). PX4 then flies the streamed position setpoints.
+//! - ArduPilot Copter: DO_SET_MODE to GUIDED (4), arm, MAV_CMD_NAV_TAKEOFF (22) to altitude H.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use mavlink::dialects::common::{
+    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType, COMMAND_LONG_DATA,
+    HEARTBEAT_DATA,
+};
+
+use crate::mavlink_link::{
+    ned_to_enu, position_target, Autopilot, Endpoint, LinkCounters, ARDUCOPTER_MODE_GUIDED,
+    COMPANION_COMPONENT, PX4_MAIN_MODE_OFFBOARD,
+};
+
+/// How often a command is sent before the link gives up.
+pub const MAX_TRIES: u32 = 5;
+
+/// The companion link's settings.
+#[derive(Debug, Clone)]
+pub struct CompanionConfig {
+    /// MAVLink URL: udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT.
+    pub url: String,
+    pub autopilot: Autopilot,
+    /// The vehicle's system id (the companion uses it too, component 191).
+    pub system_id: u8,
+    /// Setpoint stream rate, Hz (>= 2).
+    pub rate_hz: f64,
+    /// The autopilot's local origin in the map frame (ENU).
+    pub origin: [f64; 3],
+    /// MAVLink 2 signing secret.
+    pub key: Option<[u8; 32]>,
+    /// ArduPilot: take-off altitude, m.
+    pub takeoff_alt_m: f64,
+    /// Stream the velocity of the move as feed-forward (type_mask 2496) instead of 2552.
+    pub velocity_feed_forward: bool,
+}
+
+/// Where the handshake stands.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Phase {
+    /// Waiting for the vehicle's HEARTBEAT and streaming setpoints.
+    Streaming,
+    /// A command was sent and its COMMAND_ACK is awaited.
+    Commanding(&'static str),
+    /// The autopilot follows the setpoints.
+    Ready,
+    /// The handshake failed (logged).
+    Failed(String),
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Setpoint {
+    enu: [f64; 3],
+    yaw: f64,
+    velocity: Option<[f64; 3]>,
+    time_boot_ms: u32,
+}
+
+#[derive(Debug)]
+struct Shared {
+    setpoint: Option<Setpoint>,
+    fresh: bool,
+    phase: Phase,
+    position: Option<[f64; 3]>,
+    sent_setpoints: u64,
+    counters: LinkCounters,
+}
+
+/// A running companion link.
+pub struct Companion {
+    shared: Arc<Mutex<Shared>>,
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Companion {
+    /// Opens the link (errors at once for a bad URL or port) and starts its thread.
+    pub fn start(cfg: CompanionConfig) -> Result<Companion> {
+        if !(cfg.rate_hz.is_finite() && cfg.rate_hz >= 2.0) {
+            anyhow::bail!(
+                "--mavlink-rate-hz {} is below 2 Hz: PX4 leaves OFFBOARD below 2 Hz",
+                cfg.rate_hz
+            );
+        }
+        let ep = Endpoint::open(
+            &format!("mavlink {}", cfg.url),
+            &cfg.url,
+            cfg.system_id,
+            COMPANION_COMPONENT,
+            cfg.key,
+            cfg.system_id,
+        )?;
+        let shared = Arc::new(Mutex::new(Shared {
+            setpoint: None,
+            fresh: false,
+            phase: Phase::Streaming,
+            position: None,
+            sent_setpoints: 0,
+            counters: LinkCounters::default(),
+        }));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (s, st) = (Arc::clone(&shared), Arc::clone(&stop));
+        let handle = std::thread::Builder::new()
+            .name("mavlink-companion".into())
+            .spawn(move || worker(cfg, ep, s, st))?;
+        Ok(Companion {
+            shared,
+            stop,
+            handle: Some(handle),
+        })
+    }
+
+    /// Streams this map-frame setpoint from now on (sent at once).
+    pub fn set_setpoint(
+        &self,
+        enu: [f64; 3],
+        yaw: f64,
+        velocity: Option<[f64; 3]>,
+        time_boot_ms: u32,
+    ) {
+        let mut s = self.shared.lock().expect("companion state");
+        s.setpoint = Some(Setpoint {
+            enu,
+            yaw,
+            velocity,
+            time_boot_ms,
+        });
+        s.fresh = true;
+    }
+
+    /// The handshake's phase.
+    pub fn phase(&self) -> Phase {
+        self.shared.lock().expect("companion state").phase.clone()
+    }
+
+    /// The autopilot's last LOCAL_POSITION_NED, in the map frame.
+    pub fn position(&self) -> Option<[f64; 3]> {
+        self.shared.lock().expect("companion state").position
+    }
+
+    /// Stops the thread; returns the link's counters and how many setpoints went out.
+    pub fn stop(mut self) -> (LinkCounters, u64) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+        let s = self.shared.lock().expect("companion state");
+        (s.counters, s.sent_setpoints)
+    }
+}
+
+impl Drop for Companion {
+    /// Stops the link's thread (it polls every 2 ms) so that it logs its totals, also when a
+    /// mission ends in an error.
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn command(target: u8, cmd: MavCmd, p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command: cmd,
+        target_system: target,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+fn worker(
+    cfg: CompanionConfig,
+    mut ep: Endpoint,
+    shared: Arc<Mutex<Shared>>,
+    stop: Arc<AtomicBool>,
+) {
+    let period = Duration::from_secs_f64(1.0 / cfg.rate_hz);
+    let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    });
+    let plan: Vec<(&'static str, MavMessage)> = match cfg.autopilot {
+        Autopilot::Px4 => vec![
+            (
+                "DO_SET_MODE OFFBOARD",
+                command(
+                    cfg.system_id,
+                    MavCmd::MAV_CMD_DO_SET_MODE,
+                    [1.0, PX4_MAIN_MODE_OFFBOARD, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ),
+            ),
+            (
+                "ARM",
+                command(
+                    cfg.system_id,
+                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ),
+            ),
+        ],
+        Autopilot::ArduPilot => vec![
+            (
+                "DO_SET_MODE GUIDED",
+                command(
+                    cfg.system_id,
+                    MavCmd::MAV_CMD_DO_SET_MODE,
+                    [1.0, ARDUCOPTER_MODE_GUIDED, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ),
+            ),
+            (
+                "ARM",
+                command(
+                    cfg.system_id,
+                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ),
+            ),
+            (
+                "NAV_TAKEOFF",
+                command(
+                    cfg.system_id,
+                    MavCmd::MAV_CMD_NAV_TAKEOFF,
+                    [0.0, 0.0, 0.0, f32::NAN, 0.0, 0.0, cfg.takeoff_alt_m as f32],
+                ),
+            ),
+        ],
+    };
+    let mut next_hb = Instant::now();
+    let mut next_sp = Instant::now();
+    let mut streaming_since: Option<Instant> = None;
+    let mut vehicle_seen = false;
+    let mut step = 0usize;
+    let mut tries = 0u32;
+    let mut sent_at: Option<Instant> = None;
+    let mut done = false;
+    let set_phase = |p: Phase| shared.lock().expect("companion state").phase = p;
+    while !stop.load(Ordering::Relaxed) {
+        match ep.poll() {
+            Ok(msgs) => {
+                for (h, m) in msgs {
+                    match m {
+                        MavMessage::HEARTBEAT(hb) if h.system_id == u32::from(cfg.system_id) => {
+                            if !vehicle_seen {
+                                tracing::info!(
+                                    system_id = cfg.system_id,
+                                    autopilot = ?hb.autopilot,
+                                    custom_mode = hb.custom_mode,
+                                    "autopilot heartbeat"
+                                );
+                            }
+                            vehicle_seen = true;
+                        }
+                        MavMessage::COMMAND_ACK(ack) if step < plan.len() && sent_at.is_some() => {
+                            let (name, MavMessage::COMMAND_LONG(c)) = &plan[step] else {
+                                continue;
+                            };
+                            if ack.command != c.command {
+                                continue;
+                            }
+                            if ack.result == MavResult::MAV_RESULT_ACCEPTED {
+                                tracing::info!(command = name, "autopilot accepted");
+                                step += 1;
+                                tries = 0;
+                                sent_at = None;
+                            } else {
+                                tracing::warn!(command = name, result = ?ack.result, try_ = tries, "autopilot refused; retrying");
+                                // Retry after the usual second.
+                            }
+                        }
+                        MavMessage::LOCAL_POSITION_NED(p) => {
+                            let enu = ned_to_enu([p.x, p.y, p.z], cfg.origin);
+                            shared.lock().expect("companion state").position = Some(enu);
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            Err(e) => {
+                tracing::error!(error = %e, "MAVLink link failed");
+                set_phase(Phase::Failed(format!("{e:#}")));
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        }
+        let now = Instant::now();
+        if now >= next_hb {
+            if let Err(e) = ep.send(&heartbeat) {
+                tracing::debug!(error = %e, "heartbeat not sent");
+            }
+            next_hb = now + Duration::from_secs(1);
+        }
+        let sp = {
+            let mut s = shared.lock().expect("companion state");
+            let periodic = now >= next_sp;
+            let due = s.fresh || periodic;
+            s.fresh = false;
+            s.setpoint.filter(|_| due).map(|sp| (sp, periodic))
+        };
+        if let Some((sp, periodic)) = sp {
+            let msg = position_target(
+                sp.enu,
+                sp.yaw,
+                if cfg.velocity_feed_forward {
+                    sp.velocity
+                } else {
+                    None
+                },
+                cfg.origin,
+                sp.time_boot_ms,
+                (cfg.system_id, 1),
+            );
+            if ep.send(&msg).is_ok() {
+                shared.lock().expect("companion state").sent_setpoints += 1;
+                streaming_since.get_or_insert(now);
+            }
+            // Drift-free: the stream keeps its rate however long a loop takes; a fresh setpoint
+            // goes out at once, besides the stream.
+            if periodic {
+                next_sp = if next_sp + period < now {
+                    now + period
+                } else {
+                    next_sp + period
+                };
+            }
+        }
+        if done {
+            continue;
+        }
+        if step >= plan.len() {
+            done = true;
+            tracing::info!(autopilot = ?cfg.autopilot, "handshake done: the autopilot follows the setpoints");
+            set_phase(Phase::Ready);
+            continue;
+        }
+        let streamed =
+            streaming_since.is_some_and(|s| now.duration_since(s) > Duration::from_millis(1200));
+        if vehicle_seen
+            && streamed
+            && sent_at.is_none_or(|t| now.duration_since(t) >= Duration::from_secs(1))
+        {
+            let (name, msg) = &plan[step];
+            if tries >= MAX_TRIES {
+                let why = format!("no accepted COMMAND_ACK to {name} after {MAX_TRIES} tries");
+                tracing::error!(reason = %why, "MAVLink handshake failed");
+                set_phase(Phase::Failed(why));
+                done = true;
+                continue;
+            }
+            tries += 1;
+            if ep.send(msg).is_ok() {
+                set_phase(Phase::Commanding(name));
+            }
+            sent_at = Some(now);
+        }
+    }
+    ep.log_totals();
+    shared.lock().expect("companion state").counters = ep.scanner.counters;
+}

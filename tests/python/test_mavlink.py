@@ -1,0 +1,245 @@
+"""MAVLink against pymavlink, an independent implementation.
+
+- pymavlink plays UAV 0's PX4 for a gateway_node: it receives our HEARTBEAT and setpoints
+  (pymavlink checks every CRC), answers the OFFBOARD and ARM commands, and its decoded NED
+  setpoints equal the mission's ENU setpoints (the next positions of `glo episode --trace`,
+  within float32 rounding); the stream rate is at least the configured one.
+- pymavlink plays the companion computer for the sim node's stand-in PX4 (`sim_node
+  --mavlink-vehicle`): OFFBOARD is refused before setpoints have streamed for 1 s, accepted
+  after; garbage bytes, a truncated frame, an other-dialect message and a GLOBAL-frame setpoint
+  are counted and refused, never a crash; with signing, unsigned and forged setpoints are
+  refused and signed ones flown.
+"""
+
+import json
+import os
+import random
+import signal
+import struct
+import subprocess
+import time
+
+os.environ["MAVLINK20"] = "1"  # before pymavlink is imported, or it drops signing keys
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mav  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+BIN = os.path.join(ROOT, "target", "release")
+STEPS = ["--set", "time.steps=60", "--set", "time.t_total_s=30"]  # dt stays 0.5 s
+F32 = 1.2e-4  # float32 rounding of coordinates below 1000 m: 2^-24 * 1000 m = 6e-5 m
+
+
+def node(name, *args, log=None):
+    for exe in ("sim_node", "association_node", "gateway_node", "glo"):
+        assert os.path.isfile(os.path.join(BIN, exe)), f"{exe} is not built: cargo build --release --workspace"
+    env = dict(os.environ, NO_COLOR="1", RUST_LOG="info")
+    env.pop("ROS_DOMAIN_ID", None)
+    return subprocess.Popen([os.path.join(BIN, name), *args], env=env, stdout=subprocess.PIPE,
+                            stderr=log or subprocess.DEVNULL, text=True)
+
+
+def stop(*procs):
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+def trace(tmp_path, *args):
+    path = tmp_path / "trace.jsonl"
+    subprocess.run([os.path.join(BIN, "glo"), "episode", "--trace", str(path), *args],
+                   check=True, capture_output=True)
+    lines = path.read_text().splitlines()
+    return json.loads(lines[0]), [json.loads(line) for line in lines[1:]]
+
+
+def test_pymavlink_as_px4_sees_our_heartbeat_handshake_and_setpoints(tmp_path):
+    port = 14610
+    common = ["--uavs", "1", "--eds", "30", "--seed", "41", *STEPS, "--domain-id", "130", "--loopback"]
+    # The gateway and its PX4 first, so that the link is up before the mission runs; the sim is
+    # not a MAVLink vehicle here, so the mission runs at DDS speed and the gateway streams each
+    # new setpoint at once (a step faster than the link's loop is superseded by the next).
+    gw = node("gateway_node", *common, "--uav", "0", "--policy", "heuristic",
+              "--mavlink", f"udpin:127.0.0.1:{port}", "--autopilot", "px4", "--mavlink-rate-hz", "20")
+    px4 = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
+    px4.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4,
+                           mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0, mav.MAV_STATE_ACTIVE)
+    time.sleep(0.3)
+    sim = node("sim_node", *common, "--step-timeout-s", "30")
+    assoc = node("association_node", *common)
+    heartbeats, setpoints, commands, bad = [], [], [], 0
+    try:
+        t0 = time.monotonic()
+        last_hb = t0 - 1
+        deadline = t0 + 25
+        sim_done_at = None
+        while time.monotonic() < deadline:
+            now = time.monotonic()
+            if now - last_hb >= 0.5:
+                px4.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4,
+                                       mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0, mav.MAV_STATE_ACTIVE)
+                last_hb = now
+            m = px4.recv_match(blocking=True, timeout=0.05)
+            if sim_done_at is None and sim.poll() is not None:
+                sim_done_at = time.monotonic()
+            if sim_done_at is not None and time.monotonic() - sim_done_at > 2.0:
+                break
+            if m is None:
+                continue
+            kind = m.get_type()
+            if kind == "BAD_DATA":
+                bad += 1
+            elif kind == "HEARTBEAT":
+                heartbeats.append((m.get_srcSystem(), m.get_srcComponent(), m.type, m.autopilot))
+            elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+                setpoints.append((time.monotonic(), m.time_boot_ms, m.coordinate_frame, m.type_mask,
+                                  m.x, m.y, m.z, m.target_system))
+            elif kind == "COMMAND_LONG":
+                commands.append((m.command, m.param1, m.param2))
+                px4.mav.command_ack_send(m.command, mav.MAV_RESULT_ACCEPTED)
+        out, _ = sim.communicate(timeout=10)
+    finally:
+        stop(gw, assoc, sim)
+    assert sim.returncode == 0
+    assert bad == 0, "every frame we sent passes pymavlink's CRC check"
+    assert heartbeats and all(h == (1, 191, mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID)
+                              for h in heartbeats)
+    # The PX4 handshake: OFFBOARD (custom main mode 6), then arm; after > 1 s of setpoints.
+    assert commands[:2] == [(mav.MAV_CMD_DO_SET_MODE, 1.0, 6.0), (mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)]
+    assert all(s[2] == mav.MAV_FRAME_LOCAL_NED and s[3] == 2552 and s[7] == 1 for s in setpoints)
+    # NED setpoints = the mission's ENU setpoints: the move's end point, the next position.
+    header, steps = trace(tmp_path, "--policy", "heuristic", "--uavs", "1", "--eds", "30", "--seed", "41", *STEPS)
+    start = steps[0]["uav"][0]
+    origin = (start["x"], start["y"], 0.0)
+    by_step = {}
+    for s in setpoints:
+        by_step.setdefault(s[1] // 500, s)
+    checked = [t for t in sorted(by_step) if t < 59]
+    assert len(checked) >= 3 and max(by_step) == 59, sorted(by_step)
+    for t in checked:
+        _, _, _, _, x, y, z, _ = by_step[t]
+        nxt = steps[t + 1]["uav"][0]
+        assert abs(origin[0] + y - nxt["x"]) <= F32 and abs(origin[1] + x - nxt["y"]) <= F32, t
+        assert abs(-z - 150.0) <= F32
+    # The stream's rate after the mission (the last setpoint keeps streaming): >= 20 Hz.
+    tail = [s[0] for s in setpoints if s[0] >= sim_done_at + 0.5]
+    rate = (len(tail) - 1) / (tail[-1] - tail[0])
+    assert rate >= 19.5, rate
+    assert json.loads(out)["steps"] == 60
+
+
+def frame(msg, srcsys=1, srccomp=191, signing_key=None):
+    m = mavutil.mavlink.MAVLink(None, srcSystem=srcsys, srcComponent=srccomp)
+    m.robust_parsing = True
+    if signing_key is not None:
+        m.signing.secret_key = signing_key
+        m.signing.sign_outgoing = True
+        m.signing.link_id = 0
+        m.signing.timestamp = int((time.time() - 1420070400) * 100 * 1000)
+    return msg.pack(m)
+
+
+def companion_session(port, key=None, forge=False, garbage=False, seconds=3.0):
+    """pymavlink as companion of the sim's vehicle 0; returns what it saw."""
+    c = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=191)
+    if key is not None:
+        c.setup_signing(key, sign_outgoing=True)
+    acks, heartbeats, positions = [], [], []
+    # Wait for the vehicle's heartbeat (it is udpout: it speaks first).
+    t_end = time.monotonic() + 10
+    while time.monotonic() < t_end:
+        m = c.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+        if m is not None:
+            heartbeats.append((m.autopilot, m.custom_mode, m.base_mode, getattr(m, "_signed", False)))
+            break
+    assert heartbeats, "the stand-in vehicle sends HEARTBEAT"
+    sock_send = c.write
+
+    def sp(x, y, ms, frame_id=mav.MAV_FRAME_LOCAL_NED, mask=2552):
+        return mav.MAVLink_set_position_target_local_ned_message(ms, 1, 1, frame_id, mask, x, y, -150.0,
+                                                                 0, 0, 0, 0, 0, 0, 0, 0)
+    if garbage:
+        sock_send(bytes(random.Random(1).randrange(256) for _ in range(200)))
+        good = frame(sp(0.0, 0.0, 0))
+        sock_send(good[:-5])  # truncated
+        other = bytearray(good)
+        other[7:10] = struct.pack("<I", 0xEEEE)[:3]  # a message id outside the common dialect
+        sock_send(bytes(other))
+        # The crate's default message: frame GLOBAL, type_mask 1 (position ignored): refused.
+        c.mav.send(sp(0.0, 0.0, 0, frame_id=mav.MAV_FRAME_GLOBAL, mask=1))
+    if forge:
+        sock_send(frame(sp(5.0, 5.0, 0)))  # unsigned
+        sock_send(frame(sp(5.0, 5.0, 0), signing_key=bytes(32)))  # wrong key
+    # OFFBOARD too early: refused. Then stream > 1 s at 20 Hz, OFFBOARD and arm: accepted.
+    c.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
+    t0 = time.monotonic()
+    sent_mode = armed = False
+    while time.monotonic() - t0 < seconds:
+        c.mav.send(sp(0.0, 0.0, 0))  # step 0: hover at the origin (the start position)
+        m = c.recv_match(blocking=True, timeout=0.05)
+        if m is not None:
+            if m.get_type() == "COMMAND_ACK":
+                acks.append((m.command, m.result))
+            elif m.get_type() == "LOCAL_POSITION_NED":
+                positions.append((m.time_boot_ms, m.x, m.y, m.z))
+            elif m.get_type() == "HEARTBEAT":
+                heartbeats.append((m.autopilot, m.custom_mode, m.base_mode, getattr(m, "_signed", False)))
+        if time.monotonic() - t0 > 1.3 and not sent_mode:
+            c.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
+            sent_mode = True
+        if sent_mode and not armed and any(a == (mav.MAV_CMD_DO_SET_MODE, 0) for a in acks):
+            c.mav.command_long_send(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+            armed = True
+    c.close()
+    return acks, heartbeats, positions
+
+
+def run_vehicle(tmp_path, port, domain, extra, **session):
+    log = open(tmp_path / "sim.log", "w")
+    common = ["--uavs", "1", "--eds", "30", "--seed", "7", *STEPS, "--domain-id", str(domain), "--loopback"]
+    sim = node("sim_node", *common, "--step-timeout-s", "6", "--mavlink-vehicle",
+               f"udpout:127.0.0.1:{port}", *extra, log=log)
+    assoc = node("association_node", *common)
+    lora = node("gateway_node", *common, "--uav", "0", "--policy", "heuristic")  # LoRa config over DDS
+    try:
+        seen = companion_session(port, **session)
+        sim.wait(timeout=15)
+    finally:
+        stop(lora, assoc, sim)
+        log.close()
+    return seen, (tmp_path / "sim.log").read_text()
+
+
+def test_the_stand_in_px4_handshakes_and_counts_what_it_refuses(tmp_path):
+    (acks, heartbeats, positions), log = run_vehicle(tmp_path, 14620, 131, [], garbage=True)
+    assert heartbeats[0][0] == mav.MAV_AUTOPILOT_PX4
+    assert acks[0] == (mav.MAV_CMD_DO_SET_MODE, mav.MAV_RESULT_TEMPORARILY_REJECTED), acks
+    assert (mav.MAV_CMD_DO_SET_MODE, mav.MAV_RESULT_ACCEPTED) in acks
+    assert (mav.MAV_CMD_COMPONENT_ARM_DISARM, mav.MAV_RESULT_ACCEPTED) in acks
+    assert any(h[1] == 6 << 16 and h[2] & mav.MAV_MODE_FLAG_SAFETY_ARMED for h in heartbeats), heartbeats
+    # The hover setpoint was flown: step 1's reported position is the start, at H.
+    assert (500, 0.0, 0.0, -150.0) in positions, positions
+    assert "refused a setpoint: frame must be MAV_FRAME_LOCAL_NED" in log
+    totals = [line for line in log.splitlines() if "MAVLink link totals" in line][-1]
+    fields = dict(kv.split("=") for kv in totals.split() if "=" in kv and kv.split("=")[0].isidentifier())
+    assert int(fields["garbage_bytes"]) > 0 and int(fields["truncated"]) >= 1, totals
+    assert int(fields["unknown_message"]) >= 1, totals
+
+
+def test_signing_refuses_unsigned_and_forged_setpoints(tmp_path):
+    key_file = tmp_path / "key"
+    key_file.write_text("glo test passphrase\n")
+    import hashlib
+    key = hashlib.sha256(b"glo test passphrase").digest()
+    (acks, heartbeats, positions), log = run_vehicle(
+        tmp_path, 14630, 132, ["--mavlink-signing-key", str(key_file)], key=key, forge=True)
+    assert all(h[3] for h in heartbeats), "the vehicle signs what it sends"
+    assert (mav.MAV_CMD_COMPONENT_ARM_DISARM, mav.MAV_RESULT_ACCEPTED) in acks
+    assert (500, 0.0, 0.0, -150.0) in positions, "signed setpoints are flown"
+    totals = [line for line in log.splitlines() if "MAVLink link totals" in line][-1]
+    fields = dict(kv.split("=") for kv in totals.split() if "=" in kv and kv.split("=")[0].isidentifier())
+    assert int(fields["unsigned"]) >= 1 and int(fields["bad_signature"]) >= 1, totals
