@@ -61,8 +61,8 @@ def test_pymavlink_as_px4_sees_our_heartbeat_handshake_and_setpoints(tmp_path):
     port = 14610
     common = ["--uavs", "1", "--eds", "30", "--seed", "41", *STEPS, "--domain-id", "130", "--loopback"]
     # The gateway and its PX4 first, so that the link is up before the mission runs; the sim is
-    # not a MAVLink vehicle here, so the mission runs at DDS speed and the gateway streams each
-    # new setpoint at once (a step faster than the link's loop is superseded by the next).
+    # not a MAVLink vehicle here, so the mission runs at DDS speed; the gateway sends each new
+    # setpoint at once, besides streaming the latest.
     gw = node("gateway_node", *common, "--uav", "0", "--policy", "heuristic",
               "--mavlink", f"udpin:127.0.0.1:{port}", "--autopilot", "px4", "--mavlink-rate-hz", "20")
     px4 = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
@@ -118,9 +118,8 @@ def test_pymavlink_as_px4_sees_our_heartbeat_handshake_and_setpoints(tmp_path):
     by_step = {}
     for s in setpoints:
         by_step.setdefault(s[1] // 500, s)
-    checked = [t for t in sorted(by_step) if t < 59]
-    assert len(checked) >= 3 and max(by_step) == 59, sorted(by_step)
-    for t in checked:
+    assert sorted(by_step) == list(range(60)), sorted(by_step)
+    for t in range(59):
         _, _, _, _, x, y, z, _ = by_step[t]
         nxt = steps[t + 1]["uav"][0]
         assert abs(origin[0] + y - nxt["x"]) <= F32 and abs(origin[1] + x - nxt["y"]) <= F32, t
@@ -243,3 +242,82 @@ def test_signing_refuses_unsigned_and_forged_setpoints(tmp_path):
     totals = [line for line in log.splitlines() if "MAVLink link totals" in line][-1]
     fields = dict(kv.split("=") for kv in totals.split() if "=" in kv and kv.split("=")[0].isidentifier())
     assert int(fields["unsigned"]) >= 1 and int(fields["bad_signature"]) >= 1, totals
+
+
+def test_the_ardupilot_handshake_retries_and_gives_up_clearly(tmp_path):
+    port = 14640
+    common = ["--uavs", "1", "--eds", "30", "--seed", "7", *STEPS, "--domain-id", "133", "--loopback"]
+    srv = mavutil.mavlink_connection(f"tcpin:127.0.0.1:{port}", source_system=1, source_component=1)
+    log = open(tmp_path / "gw.log", "w")
+    sim = node("sim_node", *common, "--step-timeout-s", "30")
+    assoc = node("association_node", *common)
+    gw = node("gateway_node", *common, "--uav", "0", "--policy", "heuristic",
+              "--mavlink", f"tcpout:127.0.0.1:{port}", "--autopilot", "ardupilot", log=log)
+    commands = []
+    try:
+        t_end = time.monotonic() + 12
+        last_hb = 0.0
+        rejected = 0
+        while time.monotonic() < t_end and gw.poll() is None:
+            if time.monotonic() - last_hb > 0.5:
+                srv.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
+                                       mav.MAV_STATE_STANDBY)
+                last_hb = time.monotonic()
+            m = srv.recv_match(type="COMMAND_LONG", blocking=True, timeout=0.05)
+            if m is None:
+                continue
+            commands.append((m.command, m.param1, m.param2, m.param7))
+            if m.command == mav.MAV_CMD_DO_SET_MODE and rejected < 1:
+                rejected += 1
+                srv.mav.command_ack_send(m.command, mav.MAV_RESULT_TEMPORARILY_REJECTED)
+            elif m.command == mav.MAV_CMD_NAV_TAKEOFF:
+                pass  # never acknowledged: the gateway must give up after its bounded retries
+            else:
+                srv.mav.command_ack_send(m.command, mav.MAV_RESULT_ACCEPTED)
+        gw.wait(timeout=15)
+    finally:
+        stop(gw, assoc, sim)
+        log.close()
+        srv.close()
+    kinds = [c[0] for c in commands]
+    # GUIDED (4) twice (refused once), arm, then take-off to H = 150 m, tried exactly 5 times.
+    assert kinds[:3] == [mav.MAV_CMD_DO_SET_MODE, mav.MAV_CMD_DO_SET_MODE, mav.MAV_CMD_COMPONENT_ARM_DISARM], commands
+    assert commands[0][2] == 4.0 and commands[2][1] == 1.0
+    takeoffs = [c for c in commands if c[0] == mav.MAV_CMD_NAV_TAKEOFF]
+    assert len(takeoffs) == 5 and all(c[3] == 150.0 for c in takeoffs), commands
+    err = (tmp_path / "gw.log").read_text()
+    assert gw.returncode == 1, err
+    assert "no accepted COMMAND_ACK to NAV_TAKEOFF after 5 tries" in err, err
+
+
+def test_with_pose_source_mavlink_the_gateway_flies_from_the_autopilots_position(tmp_path):
+    # The autopilot reports its UAV 60 m north of where the sim has it: the gateway's setpoints
+    # start from the autopilot's position (within one move of it), not from /uav0/pose.
+    port = 14660
+    common = ["--uavs", "1", "--eds", "30", "--seed", "41", *STEPS, "--domain-id", "134", "--loopback"]
+    gw = node("gateway_node", *common, "--uav", "0", "--policy", "heuristic", "--pose-source", "mavlink",
+              "--mavlink", f"udpin:127.0.0.1:{port}", "--autopilot", "px4")
+    px4 = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
+    offset_north = 60.0
+    setpoints = []
+    for _ in range(10):
+        px4.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, 0, 0, mav.MAV_STATE_ACTIVE)
+        px4.mav.local_position_ned_send(0, offset_north, 0.0, -150.0, 0, 0, 0)
+        time.sleep(0.03)
+    sim = node("sim_node", *common, "--step-timeout-s", "30")
+    assoc = node("association_node", *common)
+    try:
+        t_end = time.monotonic() + 10
+        while time.monotonic() < t_end and sim.poll() is None:
+            px4.mav.local_position_ned_send(0, offset_north, 0.0, -150.0, 0, 0, 0)
+            m = px4.recv_match(blocking=True, timeout=0.02)
+            if m is not None and m.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                setpoints.append((m.time_boot_ms, m.x, m.y))
+            elif m is not None and m.get_type() == "COMMAND_LONG":
+                px4.mav.command_ack_send(m.command, mav.MAV_RESULT_ACCEPTED)
+    finally:
+        stop(gw, assoc, sim)
+    assert setpoints
+    step = 30.0 * 0.5 + 1e-3  # the longest move: S_max dt
+    for ms, x, y in setpoints:
+        assert abs(x - offset_north) <= step and abs(y) <= step, (ms, x, y)

@@ -74,7 +74,8 @@ struct Setpoint {
 #[derive(Debug)]
 struct Shared {
     setpoint: Option<Setpoint>,
-    fresh: bool,
+    /// New setpoints not sent yet: each goes out once at once, besides the periodic stream.
+    fresh: std::collections::VecDeque<Setpoint>,
     phase: Phase,
     position: Option<[f64; 3]>,
     sent_setpoints: u64,
@@ -107,7 +108,7 @@ impl Companion {
         )?;
         let shared = Arc::new(Mutex::new(Shared {
             setpoint: None,
-            fresh: false,
+            fresh: std::collections::VecDeque::new(),
             phase: Phase::Streaming,
             position: None,
             sent_setpoints: 0,
@@ -134,13 +135,14 @@ impl Companion {
         time_boot_ms: u32,
     ) {
         let mut s = self.shared.lock().expect("companion state");
-        s.setpoint = Some(Setpoint {
+        let sp = Setpoint {
             enu,
             yaw,
             velocity,
             time_boot_ms,
-        });
-        s.fresh = true;
+        };
+        s.setpoint = Some(sp);
+        s.fresh.push_back(sp);
     }
 
     /// The handshake's phase.
@@ -315,14 +317,23 @@ fn worker(
             }
             next_hb = now + Duration::from_secs(1);
         }
-        let sp = {
+        let (fresh, periodic) = {
             let mut s = shared.lock().expect("companion state");
-            let periodic = now >= next_sp;
-            let due = s.fresh || periodic;
-            s.fresh = false;
-            s.setpoint.filter(|_| due).map(|sp| (sp, periodic))
+            let fresh: Vec<Setpoint> = s.fresh.drain(..).collect();
+            let periodic = (now >= next_sp).then_some(s.setpoint).flatten();
+            (fresh, periodic)
         };
-        if let Some((sp, periodic)) = sp {
+        if periodic.is_some() {
+            // Drift-free: the stream keeps its rate however long a loop takes.
+            next_sp = if next_sp + period < now {
+                now + period
+            } else {
+                next_sp + period
+            };
+        }
+        // Every new setpoint once at once (a fast mission's steps are none of them skipped),
+        // and the latest one periodically.
+        for sp in fresh.iter().chain(periodic.iter()) {
             let msg = position_target(
                 sp.enu,
                 sp.yaw,
@@ -338,15 +349,6 @@ fn worker(
             if ep.send(&msg).is_ok() {
                 shared.lock().expect("companion state").sent_setpoints += 1;
                 streaming_since.get_or_insert(now);
-            }
-            // Drift-free: the stream keeps its rate however long a loop takes; a fresh setpoint
-            // goes out at once, besides the stream.
-            if periodic {
-                next_sp = if next_sp + period < now {
-                    now + period
-                } else {
-                    next_sp + period
-                };
             }
         }
         if done {

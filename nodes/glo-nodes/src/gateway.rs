@@ -311,9 +311,12 @@ pub async fn run(
     let shutdown = dds::shutdown_signal();
     tokio::pin!(shutdown);
     tracing::info!(uav, policy = gw.policy_name(), "gateway up");
+    // The autopilot link is checked at least every 100 ms, also while no sample arrives.
+    let mut tick = tokio::time::interval(std::time::Duration::from_millis(100));
     loop {
         let msg = tokio::select! {
-            m = incoming.next() => m.ok_or_else(|| anyhow!("subscriptions closed"))?,
+            m = incoming.next() => Some(m.ok_or_else(|| anyhow!("subscriptions closed"))?),
+            _ = tick.tick() => None,
             _ = &mut shutdown => break,
         };
         if let Some(l) = &link {
@@ -321,6 +324,9 @@ pub async fn run(
                 anyhow::bail!("UAV {uav}'s autopilot link failed: {why}");
             }
         }
+        let Some(msg) = msg else {
+            continue;
+        };
         let r = match msg {
             Incoming::Pose(w, mut m) => {
                 if let Some(p) = link

@@ -598,6 +598,18 @@ mod tests {
         let ok = s.push(&frame_of(&msg, Some(key)));
         assert_eq!(ok.len(), 1);
         assert_eq!(ok[0].1, msg);
+        // MAVLink 1 is accepted on receive (when signing is off).
+        let hb = MavMessage::HEARTBEAT(mavlink::dialects::common::HEARTBEAT_DATA::default());
+        let mut v1 = Vec::new();
+        let h = MavHeader {
+            system_id: 3,
+            component_id: 1,
+            sequence: 9,
+        };
+        mavlink::write_v1_msg(&mut v1, h, &hb).unwrap();
+        assert_eq!(v1[0], 0xFE);
+        let got = FrameScanner::new(true, None).push(&v1);
+        assert_eq!(got, vec![(h, hb)]);
         // A stream split anywhere reassembles.
         let mut s = FrameScanner::new(false, None);
         let mut got = s.push(&good[..5]);
