@@ -180,12 +180,16 @@ fn a_gateway_refuses_a_policy_whose_card_does_not_fit_the_scenario() {
             .arg(&onnx),
         &["refusing to start gateway 0", "U"],
     );
-    // Through glo mission: the launcher stops the suite and shows the gateway's refusal.
+    // Through glo mission: the launcher stops the suite and shows a gateway's refusal.
     fails(
         glo()
             .args(["mission", "--uavs", "3", "--domain-id", "106", "--policy"])
             .arg(&onnx),
-        &["gateway_0 exited", "refusing to start gateway 0"],
+        // Whichever of the three gateways exits first is named.
+        &[
+            "exited (exit status: 1) before the mission ended",
+            "refusing to start gateway",
+        ],
     );
     fails(
         Command::new(bin("gateway_node")).args(["--uav", "2", "--domain-id", "106"]),
