@@ -261,6 +261,72 @@ pub const GLO_MSG_FILES: &[(&str, &str)] = &[
     ("StepMetrics", include_str!("../msg/StepMetrics.msg")),
 ];
 
+/// The `.msg` texts of the standard ROS 2 types above (fields and defaults as ROS 2 Jazzy
+/// defines them), for bag writers that embed full definitions.
+pub mod definitions {
+    /// `builtin_interfaces/msg/Time`.
+    pub const TIME_MSG: &str = "\
+# Time since the epoch (ROS time): seconds and nanoseconds.
+
+# Seconds, any int32.
+int32 sec
+
+# Nanoseconds in [0, 1e9), added to the seconds.
+uint32 nanosec
+";
+
+    /// `std_msgs/msg/Header`.
+    pub const HEADER_MSG: &str = "\
+# Standard metadata of stamped data: when, and in which coordinate frame.
+
+# Seconds and nanoseconds.
+builtin_interfaces/Time stamp
+
+# The frame this data is associated with.
+string frame_id
+";
+
+    /// `geometry_msgs/msg/Point`.
+    pub const POINT_MSG: &str = "\
+# A position in free space.
+float64 x
+float64 y
+float64 z
+";
+
+    /// `geometry_msgs/msg/Quaternion`.
+    pub const QUATERNION_MSG: &str = "\
+# An orientation in free space as a quaternion.
+
+float64 x 0
+float64 y 0
+float64 z 0
+float64 w 1
+";
+
+    /// `geometry_msgs/msg/Pose`.
+    pub const POSE_MSG: &str = "\
+# A pose in free space: position and orientation.
+
+Point position
+Quaternion orientation
+";
+
+    /// `geometry_msgs/msg/PoseStamped`.
+    pub const POSE_STAMPED_MSG: &str = "\
+# A pose with a reference frame and a timestamp.
+
+std_msgs/Header header
+Pose pose
+";
+
+    /// `rosgraph_msgs/msg/Clock`.
+    pub const CLOCK_MSG: &str = "\
+# The current time (published on /clock; sim time).
+builtin_interfaces/Time clock
+";
+}
+
 #[cfg(test)]
 mod tests {
     use super::builtin_interfaces::Time;

@@ -5,84 +5,22 @@
 //! `MSG: pkg/Name` and that type's `.msg` text, recursively: depth first, the dependencies of
 //! each type in sorted order (a `std::set` of the field types as written, relative names
 //! qualified with the package), each type once. This module does the same with the `.msg`
-//! texts it knows: the `glo_msgs` files (`glo_msgs::GLO_MSG_FILES`) and the ROS 2 standard
-//! types the suite uses (fields and defaults as ROS 2 Jazzy defines them).
+//! texts of the `glo-msgs` crate: the `glo_msgs` files (`glo_msgs::GLO_MSG_FILES`) and the ROS 2
+//! standard types the suite uses (`glo_msgs::definitions`).
 
 use anyhow::{bail, Result};
-
-/// `builtin_interfaces/msg/Time`.
-pub const TIME_MSG: &str = "\
-# Time since the epoch (ROS time): seconds and nanoseconds.
-
-# Seconds, any int32.
-int32 sec
-
-# Nanoseconds in [0, 1e9), added to the seconds.
-uint32 nanosec
-";
-
-/// `std_msgs/msg/Header`.
-pub const HEADER_MSG: &str = "\
-# Standard metadata of stamped data: when, and in which coordinate frame.
-
-# Seconds and nanoseconds.
-builtin_interfaces/Time stamp
-
-# The frame this data is associated with.
-string frame_id
-";
-
-/// `geometry_msgs/msg/Point`.
-pub const POINT_MSG: &str = "\
-# A position in free space.
-float64 x
-float64 y
-float64 z
-";
-
-/// `geometry_msgs/msg/Quaternion`.
-pub const QUATERNION_MSG: &str = "\
-# An orientation in free space as a quaternion.
-
-float64 x 0
-float64 y 0
-float64 z 0
-float64 w 1
-";
-
-/// `geometry_msgs/msg/Pose`.
-pub const POSE_MSG: &str = "\
-# A pose in free space: position and orientation.
-
-Point position
-Quaternion orientation
-";
-
-/// `geometry_msgs/msg/PoseStamped`.
-pub const POSE_STAMPED_MSG: &str = "\
-# A pose with a reference frame and a timestamp.
-
-std_msgs/Header header
-Pose pose
-";
-
-/// `rosgraph_msgs/msg/Clock`.
-pub const CLOCK_MSG: &str = "\
-# The current time (published on /clock; sim time).
-builtin_interfaces/Time clock
-";
 
 /// The `.msg` text of `pkg/Name` (or `pkg/msg/Name`), if this crate knows the type.
 pub fn msg_text(type_name: &str) -> Option<&'static str> {
     let (pkg, name) = split(type_name)?;
     let std = match (pkg, name) {
-        ("builtin_interfaces", "Time") => Some(TIME_MSG),
-        ("std_msgs", "Header") => Some(HEADER_MSG),
-        ("geometry_msgs", "Point") => Some(POINT_MSG),
-        ("geometry_msgs", "Quaternion") => Some(QUATERNION_MSG),
-        ("geometry_msgs", "Pose") => Some(POSE_MSG),
-        ("geometry_msgs", "PoseStamped") => Some(POSE_STAMPED_MSG),
-        ("rosgraph_msgs", "Clock") => Some(CLOCK_MSG),
+        ("builtin_interfaces", "Time") => Some(glo_msgs::definitions::TIME_MSG),
+        ("std_msgs", "Header") => Some(glo_msgs::definitions::HEADER_MSG),
+        ("geometry_msgs", "Point") => Some(glo_msgs::definitions::POINT_MSG),
+        ("geometry_msgs", "Quaternion") => Some(glo_msgs::definitions::QUATERNION_MSG),
+        ("geometry_msgs", "Pose") => Some(glo_msgs::definitions::POSE_MSG),
+        ("geometry_msgs", "PoseStamped") => Some(glo_msgs::definitions::POSE_STAMPED_MSG),
+        ("rosgraph_msgs", "Clock") => Some(glo_msgs::definitions::CLOCK_MSG),
         _ => None,
     };
     std.or_else(|| {

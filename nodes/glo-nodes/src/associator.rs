@@ -163,13 +163,12 @@ impl AssociationState {
             n_eds: v,
             db: g,
         };
-        let eds = eds.clone();
         self.gains.retain(|&s, _| s > step);
         self.poses.retain(|&s, _| s > step);
         self.last_done = Some(step);
         if let Err(source) =
             self.associator
-                .assign(step as usize, &gains, &uavs, &eds, &mut self.assoc)
+                .assign(step as usize, &gains, &uavs, eds, &mut self.assoc)
         {
             return Some(Err(InputError::Model { step, source }));
         }

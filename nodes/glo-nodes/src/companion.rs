@@ -208,52 +208,39 @@ fn worker(
         system_status: MavState::MAV_STATE_ACTIVE,
         mavlink_version: 3,
     });
-    let plan: Vec<(&'static str, MavMessage)> = match cfg.autopilot {
-        Autopilot::Px4 => vec![
-            (
-                "DO_SET_MODE OFFBOARD",
-                command(
-                    cfg.system_id,
-                    MavCmd::MAV_CMD_DO_SET_MODE,
-                    [1.0, PX4_MAIN_MODE_OFFBOARD, 0.0, 0.0, 0.0, 0.0, 0.0],
-                ),
-            ),
-            (
-                "ARM",
-                command(
-                    cfg.system_id,
-                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                ),
-            ),
-        ],
-        Autopilot::ArduPilot => vec![
-            (
-                "DO_SET_MODE GUIDED",
-                command(
-                    cfg.system_id,
-                    MavCmd::MAV_CMD_DO_SET_MODE,
-                    [1.0, ARDUCOPTER_MODE_GUIDED, 0.0, 0.0, 0.0, 0.0, 0.0],
-                ),
-            ),
-            (
-                "ARM",
-                command(
-                    cfg.system_id,
-                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                ),
-            ),
-            (
-                "NAV_TAKEOFF",
-                command(
-                    cfg.system_id,
-                    MavCmd::MAV_CMD_NAV_TAKEOFF,
-                    [0.0, 0.0, 0.0, f32::NAN, 0.0, 0.0, cfg.takeoff_alt_m as f32],
-                ),
-            ),
-        ],
+    // Set the mode, arm, and (ArduPilot) take off.
+    let (mode_name, mode) = match cfg.autopilot {
+        Autopilot::Px4 => ("DO_SET_MODE OFFBOARD", PX4_MAIN_MODE_OFFBOARD),
+        Autopilot::ArduPilot => ("DO_SET_MODE GUIDED", ARDUCOPTER_MODE_GUIDED),
     };
+    let mut plan: Vec<(&'static str, MavMessage)> = vec![
+        (
+            mode_name,
+            command(
+                cfg.system_id,
+                MavCmd::MAV_CMD_DO_SET_MODE,
+                [1.0, mode, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ),
+        ),
+        (
+            "ARM",
+            command(
+                cfg.system_id,
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ),
+        ),
+    ];
+    if cfg.autopilot == Autopilot::ArduPilot {
+        plan.push((
+            "NAV_TAKEOFF",
+            command(
+                cfg.system_id,
+                MavCmd::MAV_CMD_NAV_TAKEOFF,
+                [0.0, 0.0, 0.0, f32::NAN, 0.0, 0.0, cfg.takeoff_alt_m as f32],
+            ),
+        ));
+    }
     let mut next_hb = Instant::now();
     let mut next_sp = Instant::now();
     let mut streaming_since: Option<Instant> = None;
