@@ -111,7 +111,7 @@ fn a_card_that_does_not_fit_the_scenario_is_refused_with_the_fields_named() {
         &[
             "does not fit the scenario",
             "n_agents: card 2, scenario U = 3",
-            "observation.dim: card 73, scenario 76",
+            "observation.dim: card 102, scenario 105",
         ],
     );
     fails_with(
@@ -250,8 +250,8 @@ fn an_exported_policy_flies_a_mission_on_both_backends() {
     // Batch runs: rows of mixed UAVs, in batches of 2 (the last one holds the rest).
     let obs: Vec<Vec<f32>> = (0..5)
         .map(|r| {
-            (0..73)
-                .map(|i| ((r * 73 + i) % 11) as f32 / 10.0 - 0.5)
+            (0..102)
+                .map(|i| ((r * 102 + i) % 11) as f32 / 10.0 - 0.5)
                 .collect()
         })
         .collect();
@@ -351,4 +351,32 @@ fn shipped_policies_fly_as_their_cards_recorded() {
         }
     }
     assert!(checked >= 5, "no shipped policy was checked");
+}
+
+/// A policy trained on the version-1 observation (its card predates `observation.version`)
+/// flies from its card's scenario, and is refused by name where the scenario builds version 2.
+#[test]
+fn a_version_1_policy_is_refused_where_the_scenario_builds_observation_version_2() {
+    let onnx =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../policies/glo_mappo_u2_v50_paper.onnx");
+    let card = ModelCard::read(&glo_policy::card_path(&onnx)).unwrap();
+    assert_eq!(card.observation.version, 1);
+    assert!(
+        card.scenario["observation"].get("version").is_some(),
+        "the card's scenario is pinned to its observation version"
+    );
+    let ok = glo().args(["policy", "check"]).arg(&onnx).output().unwrap();
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    for flags in [
+        vec!["--set", "observation.version=2"],
+        vec!["--preset", "mission"],
+    ] {
+        fails_with(
+            glo().args(["policy", "check"]).arg(&onnx).args(&flags),
+            &[
+                "does not fit the scenario",
+                "observation.version: card 1, scenario 2",
+            ],
+        );
+    }
 }

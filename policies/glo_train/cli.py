@@ -18,22 +18,24 @@ from pathlib import Path
 
 
 def _config_flags(p: argparse.ArgumentParser, cls) -> None:
+    """One flag per Config field, with the field's help line and default."""
     for f in dataclasses.fields(cls):
         flag = "--" + f.name.replace("_", "-")
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        doc = f.metadata.get("help", "")
         if f.name == "total_steps":
             p.add_argument("--steps", "--total-steps", dest=f.name, type=lambda s: int(float(s)), default=default,
-                           help=f"environment steps to train for (default {default:.0e})")
+                           help=f"{doc} (default {default:.0e})")
         elif f.name == "sets":
             p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                           help="scenario override, e.g. --set lora.interference=same_gateway (repeatable)")
+                           help=f"{doc}, e.g. --set lora.interference=same_gateway (repeatable)")
         elif f.name == "eval_seeds":
             p.add_argument("--eval-seeds", dest=f.name, type=lambda s: [int(x) for x in s.split(",")], default=default,
-                           help=f"held-out scenario seeds for greedy evaluation (default {','.join(map(str, default))})")
+                           help=f"{doc} (default {','.join(map(str, default))})")
         elif isinstance(default, bool):
-            p.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=default, help=f"(default {default})")
+            p.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=default, help=f"{doc} (default {default})")
         else:
-            p.add_argument(flag, dest=f.name, type=type(default), default=default, help=f"(default {default})")
+            p.add_argument(flag, dest=f.name, type=type(default), default=default, help=f"{doc} (default {default})")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -110,11 +112,14 @@ def export_cmd(args) -> int:
     ev = evaluate(actors, cfg, cfg.eval_seeds)
     training = {
         "algorithm": "GLo-MAPPO",
+        "preset": cfg.preset,
+        "training_seeds": [cfg.seed],
         "command": args.train_command or (Path(args.checkpoint).parent / "command.txt").read_text().strip()
         if (Path(args.checkpoint).parent / "command.txt").exists() else args.train_command,
         "config": ck["config"],
         "seed": cfg.seed,
-        "training_layouts": [cfg.seed + k for k in range(cfg.layouts)],
+        "training_layouts": [cfg.seed + k for k in range(cfg.layouts)] if cfg.layouts
+        else f"fresh per episode: scenario seeds {1_000_000 * cfg.seed} + k",
         "env_steps": ck["env_steps"],
         "updates": ck["update"],
         "wall_time_s": ck["wall_s"],

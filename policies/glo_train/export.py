@@ -83,7 +83,7 @@ def model_card(
         "hidden": actors.hidden,
         "parameter_sharing": actors.share,
         "observation": {
-            "version": glo_env.OBSERVATION_VERSION,
+            "version": scenario.obs_version,
             "dim": scenario.obs_dim,
             "fields": [
                 {"name": n, "offset": o, "len": l, "normalisation": d} for (n, o, l, d) in scenario.obs_fields

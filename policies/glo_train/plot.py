@@ -30,9 +30,12 @@ def plot_run(run: str | Path, out: str | Path) -> None:
         ("ee_global_mbit_per_j", "EE global (Mbit/J)"),
         ("associated_mean", "EDs served (mean)"),
         ("arrived", "UAVs at the CS at T"),
+        ("collisions", "collision steps (UAV-steps)"),
         ("value_loss", "critic loss (normalised)"),
+        ("entropy", "policy entropy (sum of 4 heads, nats)"),
+        ("approx_kl", "approx. KL per update"),
     ]
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
+    fig, axes = plt.subplots(3, 3, figsize=(13, 9.5))
     for ax, (key, title) in zip(axes.flat, panels):
         ax.plot(*_series(rows, key), lw=1.2, label="training episodes (sampled actions)")
         ek = f"eval_{key.replace('episode_return', 'reward_sum')}"

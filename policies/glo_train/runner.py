@@ -11,8 +11,10 @@ from .actor import Actors
 
 
 def scenario_sets(cfg) -> list[str]:
-    """The scenario overrides of a training config (U, V, extra keys)."""
-    return [f"uav.count={cfg.uavs}", f"ed.count={cfg.eds}", *cfg.sets]
+    """The scenario overrides of a training config: U, V, the preset's keys, then the extra keys."""
+    preset = getattr(cfg, "preset", "none") or "none"
+    keys = [] if preset == "none" else glo_env.preset_overrides(preset)
+    return [f"uav.count={cfg.uavs}", f"ed.count={cfg.eds}", *keys, *cfg.sets]
 
 
 def greedy(logits: list[torch.Tensor]) -> torch.Tensor:

@@ -22,8 +22,8 @@ def test_vec_env_attributes_and_shapes(rng):
     e = glo_env.VecEnv(3, uavs=3, eds=40)
     assert e.n_agents == 3
     assert list(e.action_nvec) == [17, 6, 6, 5]
-    # eq. 25 layout: 5 + 4 * 16 + 3 * (U - 1) + clock
-    assert e.obs_dim == 5 + 64 + 6 + 1
+    # eq. 25 layout: 5 + 4 * 16 + 3 * (U - 1) + clock, then v2: slack + CS vector + 5 x 5 ED map
+    assert e.obs_dim == 5 + 64 + 6 + 1 + 1 + 3 + 25
     # state: 2U + 2V + U + UV + 3
     assert e.state_dim == 6 + 80 + 3 + 120 + 3
     obs, state = e.reset()

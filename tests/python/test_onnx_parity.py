@@ -90,7 +90,7 @@ def rows(policy):
     a = np.concatenate(rec_agent).astype(np.int64)
     perm = rng.permutation(len(a))[:ROWS]
     o, hh, a = o[perm], hh[perm], a[perm]
-    assert o.shape == (ROWS, 73) and (np.abs(hh).max() > 0.1), "hidden states come from real rollouts"
+    assert o.shape == (ROWS, 102) and (np.abs(hh).max() > 0.1), "hidden states come from real rollouts"
     assert 0 < (a == 0).sum() < ROWS, "rows mix the UAVs"
     return o, hh, a
 
@@ -168,7 +168,7 @@ def set_key(card, dotted, value):
 @pytest.mark.parametrize(
     "key, value",
     [
-        ("observation.dim", 74),
+        ("observation.dim", 103),
         ("observation.version", 0),
         ("n_agents", 3),
         ("actions.tp_dbm", [2.0, 5.0, 8.0, 11.0, 14.5]),
@@ -192,7 +192,7 @@ def test_a_scenario_with_other_uavs_is_refused_with_both_fields_named(glo, polic
     r = run_glo(glo, "episode", "--policy", onnx, "--uavs", "3", check=False)
     assert r.returncode != 0
     assert "n_agents: card 2, scenario U = 3" in r.stderr, r.stderr
-    assert "observation.dim: card 73, scenario 76" in r.stderr, r.stderr
+    assert "observation.dim: card 102, scenario 105" in r.stderr, r.stderr
 
 
 def test_a_changed_onnx_file_is_refused(glo, policy, tmp_path):

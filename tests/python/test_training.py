@@ -1,4 +1,7 @@
-"""A short GLo-MAPPO run on a tiny scenario shows a learning signal, and exports a policy.
+"""Short GLo-MAPPO runs on a tiny scenario show a learning signal, and export a policy.
+
+Under the `paper` preset (eq. 28's weights) the return rises and the critic loss falls; under the
+`mission` preset the UAVs learn to reach the CS, which eq. 28 does not teach.
 
 Not a timed test: it asserts what the learner does with a fixed seed (single-threaded torch,
 seeded numpy and environment streams, so the run is reproducible)."""
@@ -25,7 +28,7 @@ TINY = [
 
 
 def tiny_config(**kw):
-    base = dict(eds=10, sets=TINY, total_steps=8000, num_envs=16, layouts=2, rollout=20, eval_every=10**9,
+    base = dict(eds=10, sets=TINY, preset="paper", total_steps=8000, num_envs=16, layouts=2, rollout=20, eval_every=10**9,
                 eval_seeds=[1001, 1002], progress=False, checkpoint_every=10**6)
     base.update(kw)
     return Config(**base)
@@ -84,8 +87,20 @@ def test_export_writes_onnx_and_a_model_card(run, tmp_path):
     assert card["n_agents"] == 2 and card["hidden"] == 128
     assert card["actions"]["nvec"] == [17, 6, 6, 5]
     assert card["actions"]["sf"] == [7, 8, 9, 10, 11, 12]
-    assert card["observation"]["dim"] == 5 + 4 * 16 + 3 + 1
+    # the paper preset's observation: eq. 25 plus the mission clock, layout version 1
+    assert card["observation"]["dim"] == 5 + 4 * 16 + 3 + 1 and card["observation"]["version"] == 1
+    assert card["training"]["preset"] == "paper"
     assert card["scenario"]["area"]["x_max_m"] == 200.0 and card["scenario"]["ed"]["count"] == 10
     assert card["training"]["seed"] == 7 and card["training"]["env_steps"] == 8000
     assert set(card["evaluation"]["per_seed"]) == {"1001", "1002"}
     assert card["evaluation"]["onnxruntime_max_abs_diff"] <= 1e-5
+
+
+def test_the_mission_preset_teaches_the_uavs_to_reach_the_cs(tmp_path):
+    """Measured: 0 UAVs at the CS at T over the first 5 updates, 0.64 over the last 5 (of 2), while
+    the paper preset's run above stays at 0 (measured, not asserted)."""
+    train(tiny_config(preset="mission"), tmp_path)
+    rows = [json.loads(line) for line in open(tmp_path / "progress.jsonl")]
+    first = np.mean([r["arrived"] for r in rows[:5]])
+    last = np.mean([r["arrived"] for r in rows[-5:]])
+    assert first == 0.0 and last > 0.3, (first, last)

@@ -430,27 +430,309 @@ fn single_mcap(dir: &Path) -> Result<PathBuf> {
     }
 }
 
-/// The profile of the MCAP header record that follows the magic.
-fn header_profile(buf: &[u8]) -> Option<&str> {
-    let rest = buf.get(8..)?;
-    if *rest.first()? != 0x01 {
-        return None;
+/// The largest uncompressed chunk `Bag::open` accepts, in bytes (1 GiB). rosbag2 closes chunks
+/// at 768 KiB by default and `glo record` at 256 KiB, so only a damaged or hostile file declares
+/// more; the check runs before anything is decompressed, and decompression then grows its buffer
+/// with the bytes it actually produces, never to the declared size at once.
+pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
+
+/// MCAP record opcodes (MCAP specification, "Records").
+mod op {
+    pub const HEADER: u8 = 0x01;
+    pub const FOOTER: u8 = 0x02;
+    pub const SCHEMA: u8 = 0x03;
+    pub const CHANNEL: u8 = 0x04;
+    pub const MESSAGE: u8 = 0x05;
+    pub const CHUNK: u8 = 0x06;
+    pub const DATA_END: u8 = 0x0F;
+}
+
+/// A bounds-checked little-endian reader over one record's body; every length it is given is
+/// checked against the bytes present before anything is sliced or allocated.
+struct Fields<'a> {
+    buf: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Fields<'a> {
+    fn new(buf: &'a [u8]) -> Self {
+        Fields { buf, pos: 0 }
     }
-    let len = u32::from_le_bytes(rest.get(9..13)?.try_into().ok()?) as usize;
-    std::str::from_utf8(rest.get(13..13 + len)?).ok()
+
+    fn bytes(&mut self, n: u64, what: &str) -> std::result::Result<&'a [u8], String> {
+        let left = (self.buf.len() - self.pos) as u64;
+        if n > left {
+            return Err(format!(
+                "{what} declares {n} bytes at byte {} of its record, but only {left} remain",
+                self.pos
+            ));
+        }
+        let s = &self.buf[self.pos..self.pos + n as usize];
+        self.pos += n as usize;
+        Ok(s)
+    }
+
+    fn array<const N: usize>(&mut self, what: &str) -> std::result::Result<[u8; N], String> {
+        Ok(self.bytes(N as u64, what)?.try_into().expect("N bytes"))
+    }
+
+    fn u16(&mut self, what: &str) -> std::result::Result<u16, String> {
+        self.array(what).map(u16::from_le_bytes)
+    }
+
+    fn u32(&mut self, what: &str) -> std::result::Result<u32, String> {
+        self.array(what).map(u32::from_le_bytes)
+    }
+
+    fn u64(&mut self, what: &str) -> std::result::Result<u64, String> {
+        self.array(what).map(u64::from_le_bytes)
+    }
+
+    fn string(&mut self, what: &str) -> std::result::Result<String, String> {
+        let n = self.u32(what)?;
+        let b = self.bytes(u64::from(n), what)?;
+        String::from_utf8(b.to_vec()).map_err(|_| format!("{what} is not UTF-8"))
+    }
+
+    fn string_map(&mut self, what: &str) -> std::result::Result<BTreeMap<String, String>, String> {
+        let n = self.u32(what)?;
+        let mut inner = Fields::new(self.bytes(u64::from(n), what)?);
+        let mut map = BTreeMap::new();
+        while inner.pos < inner.buf.len() {
+            let k = inner.string(what)?;
+            let v = inner.string(what)?;
+            map.insert(k, v);
+        }
+        Ok(map)
+    }
+
+    fn rest(&mut self) -> &'a [u8] {
+        let s = &self.buf[self.pos..];
+        self.pos = self.buf.len();
+        s
+    }
+}
+
+/// A schema record: name, encoding, text.
+struct SchemaRec {
+    name: String,
+    encoding: String,
+    data: String,
+}
+
+/// What the records read so far define.
+#[derive(Default)]
+struct Records {
+    schemas: BTreeMap<u16, SchemaRec>,
+    channels: BTreeMap<u16, ChannelInfo>,
+    messages: Vec<BagMessage>,
+}
+
+impl Records {
+    /// Takes one record (opcode `op`, body `body`) of the data section or of a chunk; `path`
+    /// names the file in errors. Returns false at the end of the data section.
+    fn take(&mut self, op: u8, body: &[u8], path: &Path) -> std::result::Result<bool, String> {
+        let mut f = Fields::new(body);
+        match op {
+            op::SCHEMA => {
+                let id = f.u16("the schema id")?;
+                let name = f.string("the schema name")?;
+                let encoding = f.string("the schema encoding")?;
+                let n = f.u32("the schema data")?;
+                let data = f.bytes(u64::from(n), "the schema data")?;
+                if id == 0 {
+                    return Err("a schema record has id 0, which MCAP reserves".into());
+                }
+                self.schemas.insert(
+                    id,
+                    SchemaRec {
+                        name,
+                        encoding,
+                        data: String::from_utf8_lossy(data).into_owned(),
+                    },
+                );
+            }
+            op::CHANNEL => {
+                let id = f.u16("the channel id")?;
+                let schema_id = f.u16("the channel's schema id")?;
+                let topic = f.string("the channel topic")?;
+                let message_encoding = f.string("the channel's message encoding")?;
+                let meta = f.string_map("the channel metadata")?;
+                let (type_name, schema_encoding, schema) = match schema_id {
+                    0 => (String::new(), String::new(), String::new()),
+                    s => match self.schemas.get(&s) {
+                        Some(s) => (s.name.clone(), s.encoding.clone(), s.data.clone()),
+                        None => {
+                            return Err(format!(
+                                "channel {id} ({topic}) refers to schema {s}, which no earlier \
+                                 record defines"
+                            ))
+                        }
+                    },
+                };
+                let offered_qos = match meta.get("offered_qos_profiles") {
+                    Some(t) => metadata::qos_from_yaml(t)
+                        .map_err(|e| format!("{}: channel {topic}: {e:#}", path.display()))?,
+                    None => Vec::new(),
+                };
+                self.channels.entry(id).or_insert(ChannelInfo {
+                    id,
+                    topic,
+                    type_name,
+                    schema_encoding,
+                    schema,
+                    message_encoding,
+                    offered_qos,
+                });
+            }
+            op::MESSAGE => {
+                let channel = f.u16("the message's channel id")?;
+                let sequence = f.u32("the message sequence")?;
+                let log_time_ns = f.u64("the message log time")?;
+                let publish_time_ns = f.u64("the message publish time")?;
+                if !self.channels.contains_key(&channel) {
+                    return Err(format!(
+                        "a message refers to channel {channel}, which no earlier record defines"
+                    ));
+                }
+                self.messages.push(BagMessage {
+                    channel,
+                    sequence,
+                    log_time_ns,
+                    publish_time_ns,
+                    data: f.rest().to_vec(),
+                });
+            }
+            op::DATA_END | op::FOOTER => return Ok(false),
+            // Indexes, statistics, attachments, metadata and unknown records: skipped, as the
+            // MCAP specification asks of readers.
+            _ => {}
+        }
+        Ok(true)
+    }
+}
+
+/// The records of `buf` (MCAP framing: opcode u8, length u64, body), from `start`: calls `each`
+/// with each record's offset in `buf`, opcode and body, until `each` returns false or `buf`
+/// ends. A record that runs past the end is an error naming its offset.
+fn walk(
+    buf: &[u8],
+    start: usize,
+    mut each: impl FnMut(usize, u8, &[u8]) -> std::result::Result<bool, String>,
+) -> std::result::Result<(), String> {
+    let mut pos = start;
+    while pos < buf.len() {
+        let Some(head) = buf.get(pos..pos + 9) else {
+            return Err(format!(
+                "offset {pos}: a record header needs 9 bytes, {} remain",
+                buf.len() - pos
+            ));
+        };
+        let op = head[0];
+        let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+        let left = (buf.len() - pos - 9) as u64;
+        if len > left {
+            return Err(format!(
+                "offset {pos}: record 0x{op:02x} declares {len} bytes, {left} remain"
+            ));
+        }
+        let body = &buf[pos + 9..pos + 9 + len as usize];
+        if !each(pos, op, body).map_err(|e| format!("offset {pos}: {e}"))? {
+            return Ok(());
+        }
+        pos += 9 + len as usize;
+    }
+    Ok(())
+}
+
+/// Decompresses a chunk's records (declared `uncompressed` bytes, CRC `crc` unless 0), growing
+/// the buffer only with the bytes actually produced.
+fn chunk_records(
+    compression: &str,
+    data: &[u8],
+    uncompressed: u64,
+    crc: u32,
+) -> std::result::Result<Vec<u8>, String> {
+    if uncompressed > MAX_CHUNK_BYTES {
+        return Err(format!(
+            "the chunk declares {uncompressed} uncompressed bytes, more than the {MAX_CHUNK_BYTES} \
+             a chunk may hold (glo_bag::bag::MAX_CHUNK_BYTES)"
+        ));
+    }
+    let out = match compression {
+        "" => {
+            if data.len() as u64 != uncompressed {
+                return Err(format!(
+                    "the uncompressed chunk holds {} bytes but declares {uncompressed}",
+                    data.len()
+                ));
+            }
+            data.to_vec()
+        }
+        "zstd" => {
+            use std::io::Read as _;
+            let dec = zstd::stream::read::Decoder::with_buffer(data)
+                .map_err(|e| format!("starting zstd: {e}"))?;
+            let mut out = Vec::new();
+            // One byte more than declared, to tell an overlong chunk from an exact one.
+            dec.take(uncompressed + 1)
+                .read_to_end(&mut out)
+                .map_err(|e| format!("the zstd chunk does not decompress: {e}"))?;
+            if out.len() as u64 != uncompressed {
+                return Err(format!(
+                    "the zstd chunk decompresses to {}{} bytes but declares {uncompressed}",
+                    if out.len() as u64 > uncompressed {
+                        "more than "
+                    } else {
+                        ""
+                    },
+                    out.len().min(uncompressed as usize)
+                ));
+            }
+            out
+        }
+        other => {
+            return Err(format!(
+                "the chunk's compression `{other}` is not supported (zstd or none)"
+            ))
+        }
+    };
+    if crc != 0 {
+        let got = crc32fast::hash(&out);
+        if got != crc {
+            return Err(format!(
+                "the chunk's CRC is {got:08x}, its record says {crc:08x} (the chunk is damaged)"
+            ));
+        }
+    }
+    Ok(out)
+}
+
+/// The profile of the MCAP header record that follows the magic.
+fn header_profile(buf: &[u8]) -> Option<String> {
+    let mut profile = None;
+    let _ = walk(buf, 8, |_, op, body| {
+        if op == op::HEADER {
+            profile = Fields::new(body).string("the profile").ok();
+        }
+        Ok(false)
+    });
+    profile
 }
 
 type Read = (BTreeMap<u16, ChannelInfo>, Vec<BagMessage>, Option<String>);
 
 /// Reads every message of an MCAP file; a file without footer is read up to its last complete
-/// record (what a killed writer leaves), any other damage is an error naming the file.
+/// record (what a killed writer leaves), any other damage is an error naming the file and the
+/// offset of the damaged record. Every length in the file is checked against the bytes present
+/// (and a chunk's uncompressed size against `MAX_CHUNK_BYTES`) before anything is allocated.
 fn read_mcap(path: &Path) -> Result<Read> {
     let buf = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     let what = |e: String| format!("{} is not a readable MCAP file: {e}", path.display());
     if buf.len() < 8 || &buf[..8] != mcap::MAGIC {
         bail!(what("it does not start with the MCAP magic".into()));
     }
-    match header_profile(&buf) {
+    match header_profile(&buf).as_deref() {
         Some("ros2") => {}
         Some(p) => bail!(what(format!(
             "its profile is `{p}`, not `ros2` (it is no rosbag2 file)"
@@ -458,71 +740,49 @@ fn read_mcap(path: &Path) -> Result<Read> {
         None => bail!(what("it has no header record after the magic".into())),
     }
     let complete = buf.len() >= 16 && &buf[buf.len() - 8..] == mcap::MAGIC;
-    let mut options = enumset::EnumSet::new();
-    if !complete {
-        options.insert(mcap::read::Options::IgnoreEndMagic);
-    }
-    let stream = mcap::MessageStream::new_with_options(&buf, options)
-        .map_err(|e| anyhow::anyhow!(what(e.to_string())))?;
-    let mut channels = BTreeMap::new();
-    let mut messages = Vec::new();
-    let mut truncated = None;
-    for m in stream {
-        match m {
-            Ok(m) => {
-                let c = &m.channel;
-                if let std::collections::btree_map::Entry::Vacant(slot) = channels.entry(c.id) {
-                    let (type_name, enc, text) = match &c.schema {
-                        Some(s) => (
-                            s.name.clone(),
-                            s.encoding.clone(),
-                            String::from_utf8_lossy(&s.data).into_owned(),
-                        ),
-                        None => (String::new(), String::new(), String::new()),
-                    };
-                    let qos = match c.metadata.get("offered_qos_profiles") {
-                        Some(t) => metadata::qos_from_yaml(t)
-                            .with_context(|| format!("{}: channel {}", path.display(), c.topic))?,
-                        None => Vec::new(),
-                    };
-                    slot.insert(ChannelInfo {
-                        id: c.id,
-                        topic: c.topic.clone(),
-                        type_name,
-                        schema_encoding: enc,
-                        schema: text,
-                        message_encoding: c.message_encoding.clone(),
-                        offered_qos: qos,
-                    });
-                }
-                messages.push(BagMessage {
-                    channel: c.id,
-                    sequence: m.sequence,
-                    log_time_ns: m.log_time,
-                    publish_time_ns: m.publish_time,
-                    data: m.data.into_owned(),
-                });
-            }
-            Err(e) if !complete => {
-                truncated = Some(format!(
-                    "{} ends without its summary and footer (was its writer killed?); read up \
-                     to its last complete chunk, {} messages ({e})",
-                    path.display(),
-                    messages.len()
-                ));
-                break;
-            }
-            Err(e) => bail!(what(e.to_string())),
+    let data = if complete {
+        &buf[..buf.len() - 8]
+    } else {
+        &buf[..]
+    };
+    let mut recs = Records::default();
+    let walked = walk(data, 8, |_, op, body| {
+        if op != op::CHUNK {
+            return recs.take(op, body, path);
         }
-    }
-    if !complete && truncated.is_none() {
-        truncated = Some(format!(
+        let mut f = Fields::new(body);
+        let _start = f.u64("the chunk's start time")?;
+        let _end = f.u64("the chunk's end time")?;
+        let uncompressed = f.u64("the chunk's uncompressed size")?;
+        let crc = f.u32("the chunk's CRC")?;
+        let compression = f.string("the chunk's compression")?;
+        let n = f.u64("the chunk's records")?;
+        let compressed = f.bytes(n, "the chunk's records")?;
+        let inner = chunk_records(&compression, compressed, uncompressed, crc)?;
+        // A chunk counts whole or not at all.
+        let before = recs.messages.len();
+        walk(&inner, 0, |_, op, body| recs.take(op, body, path)).map_err(|e| {
+            recs.messages.truncate(before);
+            format!("in the chunk's records, {e}")
+        })?;
+        Ok(true)
+    });
+    let truncated = match walked {
+        Ok(()) if complete => None,
+        Ok(()) => Some(format!(
             "{} ends without its summary and footer (was its writer killed?); read {} messages",
             path.display(),
-            messages.len()
-        ));
-    }
-    Ok((channels, messages, truncated))
+            recs.messages.len()
+        )),
+        Err(e) if complete => bail!(what(e)),
+        Err(e) => Some(format!(
+            "{} ends without its summary and footer (was its writer killed?); read up to its \
+             last complete chunk, {} messages ({e})",
+            path.display(),
+            recs.messages.len()
+        )),
+    };
+    Ok((recs.channels, recs.messages, truncated))
 }
 
 /// What `reindex` did.
@@ -582,7 +842,10 @@ pub fn reindex(dir: &Path, version: u32) -> Result<Reindexed> {
                 c.message_encoding
             );
         }
-        index.insert(c.id, w.add_topic(&c.topic, &c.type_name, &c.offered_qos)?);
+        let i = w
+            .add_topic(&c.topic, &c.type_name, &c.offered_qos)
+            .with_context(|| format!("{}: channel {}", mcap_path.display(), c.topic))?;
+        index.insert(c.id, i);
     }
     for m in &messages {
         w.write(
@@ -739,6 +1002,112 @@ mod tests {
         let meta = fixed.metadata.unwrap();
         assert_eq!((meta.version, meta.message_count), (9, n as u64));
         assert_eq!(fixed.messages.len(), n);
+    }
+
+    /// The offset of the first record with opcode `op` after the magic.
+    fn first_record(buf: &[u8], op: u8) -> usize {
+        let mut pos = 8;
+        while buf[pos] != op {
+            pos += 9 + u64::from_le_bytes(buf[pos + 1..pos + 9].try_into().unwrap()) as usize;
+        }
+        pos
+    }
+
+    #[test]
+    fn a_chunk_declaring_a_huge_size_is_refused_before_any_allocation() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("huge");
+        let s = write_sample(&dir, 30, WriteOptions::default())
+            .finish()
+            .unwrap();
+        let mut buf = std::fs::read(&s.mcap).unwrap();
+        let chunk = first_record(&buf, op::CHUNK);
+        // The uncompressed size follows the op, the length and the two times.
+        let at = chunk + 9 + 16;
+        buf[at..at + 8].copy_from_slice(&400_000_000_000_000_000u64.to_le_bytes());
+        std::fs::write(&s.mcap, &buf).unwrap();
+        let e = format!("{:#}", Bag::open(&dir).unwrap_err());
+        assert!(
+            e.contains("huge_0.mcap")
+                && e.contains(&format!("offset {chunk}"))
+                && e.contains("400000000000000000"),
+            "{e}"
+        );
+        let e = format!("{:#}", reindex(&dir, 8).unwrap_err());
+        assert!(e.contains("huge_0.mcap"), "{e}");
+        // Without its footer (a killed writer's file) the same chunk ends what is read.
+        std::fs::write(&s.mcap, &buf[..buf.len() - 50]).unwrap();
+        let bag = Bag::open(&dir).unwrap();
+        let why = bag.truncated.unwrap();
+        assert!(why.contains(&format!("offset {chunk}")), "{why}");
+        // An uncompressed chunk must hold exactly what it declares.
+        let dir = tmp.path().join("plain");
+        let opts = WriteOptions {
+            zstd: false,
+            ..WriteOptions::default()
+        };
+        let s = write_sample(&dir, 30, opts).finish().unwrap();
+        let mut buf = std::fs::read(&s.mcap).unwrap();
+        let at = first_record(&buf, op::CHUNK) + 9 + 16;
+        buf[at..at + 8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        std::fs::write(&s.mcap, &buf).unwrap();
+        let e = format!("{:#}", Bag::open(&dir).unwrap_err());
+        assert!(
+            e.contains("plain_0.mcap") && e.contains("1099511627776"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn corrupted_copies_of_a_bag_are_refused_or_read_never_a_crash() {
+        let tmp = tempfile::tempdir().unwrap();
+        let opts = WriteOptions {
+            chunk_size: 1024,
+            ..WriteOptions::default()
+        };
+        let s = write_sample(&tmp.path().join("good"), 120, opts)
+            .finish()
+            .unwrap();
+        let good = std::fs::read(&s.mcap).unwrap();
+        // 120 damaged copies: 8 bytes at a spread of offsets set to all ones (the largest
+        // lengths and sizes), to a large length, or flipped; with and without the footer.
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        for k in 0..120 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let mut buf = good.clone();
+            let at = 8 + (x as usize) % (buf.len() - 16);
+            let patch: [u8; 8] = match k % 3 {
+                0 => [0xff; 8],
+                1 => (1u64 << 58).to_le_bytes(),
+                _ => {
+                    let mut b: [u8; 8] = buf[at..at + 8].try_into().unwrap();
+                    b.iter_mut().for_each(|v| *v = !*v);
+                    b
+                }
+            };
+            buf[at..at + 8].copy_from_slice(&patch);
+            if k % 4 == 0 {
+                buf.truncate(buf.len() - 40);
+            }
+            let dir = tmp.path().join(format!("bad{k}"));
+            std::fs::create_dir(&dir).unwrap();
+            let file = dir.join(format!("bad{k}_0.mcap"));
+            std::fs::write(&file, &buf).unwrap();
+            let name = file.file_name().unwrap().to_str().unwrap().to_string();
+            match Bag::open(&file) {
+                Ok(b) => assert!(b.messages.len() <= 240),
+                Err(e) => {
+                    let e = format!("{e:#}");
+                    assert!(e.contains(&name), "copy {k} (offset {at}): {e}");
+                }
+            }
+            if let Err(e) = reindex(&dir, 8) {
+                let e = format!("{e:#}");
+                assert!(e.contains(&name), "reindex of copy {k} (offset {at}): {e}");
+            }
+        }
     }
 
     #[test]

@@ -66,12 +66,33 @@ impl MissionView {
                 path.display()
             )
         })?;
-        let mut steps = Vec::new();
+        header.scenario.validate().with_context(|| {
+            format!(
+                "{} line 1: the scenario of the trace header",
+                path.display()
+            )
+        })?;
+        let mut steps: Vec<StepView> = Vec::new();
         for (i, line) in lines {
             let s: TraceStep = serde_json::from_str(line)
                 .with_context(|| format!("{} line {} is no trace step", path.display(), i + 1))?;
             if s.episode != episode {
                 continue;
+            }
+            let n = steps.first().map_or(s.uav.len(), |f| f.positions.len());
+            if s.uav.is_empty() || s.uav.len() != n {
+                bail!(
+                    "{} line {}: step {} has {} UAVs, but {}",
+                    path.display(),
+                    i + 1,
+                    s.t,
+                    s.uav.len(),
+                    if s.uav.is_empty() {
+                        "a mission has at least one".to_string()
+                    } else {
+                        format!("the episode's first step has {n}")
+                    }
+                );
             }
             let v = header.eds.len();
             let mut uav_of_ed = vec![-1; v];
@@ -145,11 +166,14 @@ impl MissionView {
                 })
                 .collect()
         };
-        let eds = match decode("/eds", MsgType::EdPositions)?.into_iter().last() {
+        let eds: Vec<[f64; 2]> = match decode("/eds", MsgType::EdPositions)?.into_iter().last() {
             Some(Decoded::EdPositions(e)) => e.positions.iter().map(|p| [p.x, p.y]).collect(),
             _ => bail!("{origin} has no /eds message (the ED layout)"),
         };
         let dt = scenario.dt();
+        // Every step index is bounded by the scenario's T (poses at 0..=T, the rest 0..T), so
+        // a damaged or hostile stamp cannot size a buffer.
+        let t_max = scenario.time.steps;
         // Poses by UAV, indexed by step (their stamps are t dt).
         let mut poses: Vec<Vec<Option<[f64; 2]>>> = Vec::new();
         for u in 0.. {
@@ -167,6 +191,13 @@ impl MissionView {
                         );
                     };
                     let k = k as usize;
+                    if k > t_max {
+                        bail!(
+                            "{origin}: a pose of {topic} is stamped {:?}, step {k}, after the \
+                             mission's last step {t_max} (time.steps)",
+                            p.header.stamp
+                        );
+                    }
                     if by_step.len() <= k {
                         by_step.resize(k + 1, None);
                     }
@@ -178,10 +209,38 @@ impl MissionView {
         if poses.is_empty() {
             bail!("{origin} has no /uav0/pose topic");
         }
+        let n = poses.len();
+        let step_in_range = |topic: &str, i: usize, step: u32| -> Result<usize> {
+            let k = step as usize;
+            if k >= t_max {
+                bail!(
+                    "{origin}: message {i} of {topic} is for step {step}, but the mission has \
+                     steps 0..{t_max} (time.steps)"
+                );
+            }
+            Ok(k)
+        };
         let mut assoc: Vec<Option<Vec<i32>>> = Vec::new();
-        for d in decode("/association", MsgType::Association)? {
+        for (i, d) in decode("/association", MsgType::Association)?
+            .into_iter()
+            .enumerate()
+        {
             if let Decoded::Association(a) = d {
-                let k = a.step as usize;
+                let k = step_in_range("/association", i, a.step)?;
+                if a.uav_of_ed.len() != eds.len() {
+                    bail!(
+                        "{origin}: message {i} of /association (step {k}) assigns {} EDs, but \
+                         /eds has {}",
+                        a.uav_of_ed.len(),
+                        eds.len()
+                    );
+                }
+                if let Some(bad) = a.uav_of_ed.iter().find(|&&u| u < -1 || u >= n as i32) {
+                    bail!(
+                        "{origin}: message {i} of /association (step {k}) assigns an ED to UAV \
+                         {bad}, but the bag has {n} UAVs (-1 for none)"
+                    );
+                }
                 if assoc.len() <= k {
                     assoc.resize(k + 1, None);
                 }
@@ -189,16 +248,25 @@ impl MissionView {
             }
         }
         let mut connected: Vec<Option<Vec<usize>>> = Vec::new();
-        for d in decode("/metrics", MsgType::StepMetrics)? {
+        for (i, d) in decode("/metrics", MsgType::StepMetrics)?
+            .into_iter()
+            .enumerate()
+        {
             if let Decoded::StepMetrics(m) = d {
-                let k = m.step as usize;
+                let k = step_in_range("/metrics", i, m.step)?;
+                if m.associated.len() != n {
+                    bail!(
+                        "{origin}: message {i} of /metrics (step {k}) counts the EDs of {} UAVs \
+                         (associated), but the bag has {n} UAVs (/uavN/pose topics)",
+                        m.associated.len()
+                    );
+                }
                 if connected.len() <= k {
                     connected.resize(k + 1, None);
                 }
                 connected[k] = Some(m.associated.iter().map(|&a| a as usize).collect());
             }
         }
-        let n = poses.len();
         let steps_flown = poses.iter().map(Vec::len).min().unwrap_or(0);
         let mut steps = Vec::new();
         for t in 0..steps_flown {
@@ -546,6 +614,228 @@ fn connected(m: &MissionView, root: &DrawingArea<BitMapBackend, Shift>) -> DrawR
 mod tests {
     use super::*;
     use std::sync::Arc;
+
+    use crate::bag::{BagWriter, WriteOptions};
+    use crate::metadata::OfferedQos;
+    use crate::types::to_cdr;
+    use glo_msgs::geometry_msgs::{Point, PoseStamped};
+    use glo_msgs::glo_msgs::{Association, EdPositions, StepMetrics};
+    use glo_nodes::{qos, wire};
+
+    /// What a small mission bag (2 UAVs, 4 EDs, 10 steps) holds before it is written.
+    struct Msgs {
+        poses: [Vec<PoseStamped>; 2],
+        assoc: Vec<Association>,
+        metrics: Vec<StepMetrics>,
+    }
+
+    /// Writes the small mission's bag into `dir`, after `damage` has changed its messages.
+    fn mission_bag(dir: &Path, damage: impl FnOnce(&mut Msgs)) -> Bag {
+        let sc = Scenario::default()
+            .with_overrides(&["time.steps=10", "time.t_total_s=5", "ed.count=4"])
+            .unwrap();
+        let (dt, t_n) = (sc.dt(), sc.time.steps);
+        let mut m = Msgs {
+            poses: [0.0, 50.0].map(|y| {
+                (0..=t_n)
+                    .map(|t| {
+                        let mut p = PoseStamped {
+                            header: wire::header(t, dt, wire::MAP_FRAME),
+                            ..Default::default()
+                        };
+                        p.pose.position.x = 10.0 * t as f64;
+                        p.pose.position.y = y;
+                        p
+                    })
+                    .collect()
+            }),
+            assoc: (0..t_n)
+                .map(|t| Association {
+                    step: t as u32,
+                    uav_of_ed: vec![0, 1, -1, 0],
+                    load: vec![2, 1],
+                    ..Default::default()
+                })
+                .collect(),
+            metrics: (0..t_n)
+                .map(|t| StepMetrics {
+                    step: t as u32,
+                    associated: vec![2, 1],
+                    ..Default::default()
+                })
+                .collect(),
+        };
+        damage(&mut m);
+        let opts = WriteOptions {
+            custom_data: [("glo.scenario".to_string(), sc.to_toml_string())].into(),
+            ..WriteOptions::default()
+        };
+        let mut w = BagWriter::create(dir, opts).unwrap();
+        let q = [OfferedQos::from_profile(&qos::step(t_n))];
+        let mut ns = 1_000_000_000;
+        let mut put = |w: &mut BagWriter, topic: usize, data: Vec<u8>| {
+            ns += 1000;
+            w.write(topic, 0, ns, ns, &data).unwrap();
+        };
+        let eds = w.add_topic("/eds", "glo_msgs/msg/EdPositions", &q).unwrap();
+        let e = EdPositions {
+            positions: (0..4)
+                .map(|i| Point {
+                    x: 100.0 * f64::from(i),
+                    y: 10.0,
+                    z: 0.0,
+                })
+                .collect(),
+            ..Default::default()
+        };
+        put(&mut w, eds, to_cdr(&e).unwrap());
+        for (u, poses) in m.poses.iter().enumerate() {
+            let topic = format!("/uav{u}/pose");
+            let i = w
+                .add_topic(&topic, "geometry_msgs/msg/PoseStamped", &q)
+                .unwrap();
+            for p in poses {
+                put(&mut w, i, to_cdr(p).unwrap());
+            }
+        }
+        let a = w
+            .add_topic("/association", "glo_msgs/msg/Association", &q)
+            .unwrap();
+        for x in &m.assoc {
+            put(&mut w, a, to_cdr(x).unwrap());
+        }
+        let k = w
+            .add_topic("/metrics", "glo_msgs/msg/StepMetrics", &q)
+            .unwrap();
+        for x in &m.metrics {
+            put(&mut w, k, to_cdr(x).unwrap());
+        }
+        w.finish().unwrap();
+        Bag::open(dir).unwrap()
+    }
+
+    /// The error of reading (and, were it read, plotting) a damaged mission bag.
+    fn refused(tmp: &Path, name: &str, damage: impl FnOnce(&mut Msgs)) -> String {
+        let bag = mission_bag(&tmp.join(name), damage);
+        match MissionView::from_bag(&bag, None) {
+            Err(e) => format!("{e:#}"),
+            Ok(m) => {
+                let p = plot(&m, &tmp.join(format!("{name}_out")), 0);
+                panic!("{name}: read, and plotted: {:?}", p.map(|_| ()));
+            }
+        }
+    }
+
+    #[test]
+    fn hostile_bags_are_refused_with_the_message_named() {
+        let tmp = tempfile::tempdir().unwrap();
+        let tmp = tmp.path();
+        // The undamaged bag reads and plots.
+        let m = MissionView::from_bag(&mission_bag(&tmp.join("good"), |_| {}), None).unwrap();
+        assert_eq!((m.steps.len(), m.n_uavs(), m.eds.len()), (10, 2, 4));
+        plot(&m, &tmp.join("good_out"), 3).unwrap();
+        // A pose stamped 2e9 s (step 4e9: a 96 GB buffer, were it sized by the stamp).
+        let e = refused(tmp, "late_pose", |m| {
+            m.poses[1][4].header.stamp.sec = 2_000_000_000;
+        });
+        assert!(e.contains("/uav1/pose") && e.contains("time.steps"), "{e}");
+        let e = refused(tmp, "late_assoc", |m| m.assoc[2].step = u32::MAX - 1);
+        assert!(
+            e.contains("message 2 of /association") && e.contains("4294967294"),
+            "{e}"
+        );
+        let e = refused(tmp, "late_metrics", |m| m.metrics[5].step = u32::MAX);
+        assert!(e.contains("message 5 of /metrics"), "{e}");
+        let e = refused(tmp, "no_counts", |m| m.metrics[3].associated.clear());
+        assert!(
+            e.contains("message 3 of /metrics") && e.contains("0 UAVs"),
+            "{e}"
+        );
+        let e = refused(tmp, "short_assoc", |m| {
+            m.assoc[1].uav_of_ed.pop().map(|_| ()).unwrap()
+        });
+        assert!(
+            e.contains("message 1 of /association") && e.contains("3 EDs"),
+            "{e}"
+        );
+        let e = refused(tmp, "bad_uav", |m| m.assoc[0].uav_of_ed[2] = 7);
+        assert!(e.contains("UAV 7"), "{e}");
+    }
+
+    #[test]
+    fn a_trace_whose_steps_differ_in_uav_count_is_refused() {
+        let sc = Scenario::default()
+            .with_overrides(&["time.steps=6", "time.t_total_s=3"])
+            .unwrap();
+        let model = Arc::new(glo_model::Model::new(sc).unwrap());
+        let mut env = glo_model::Env::new(Arc::clone(&model), 0);
+        let mut agents: Vec<_> = (0..model.n_uavs())
+            .map(|u| {
+                glo_model::policy::builtin_agent(glo_model::BuiltinPolicy::Heuristic, &model, 0, u)
+            })
+            .collect();
+        let mut lines = vec![serde_json::to_value(TraceHeader::of(&env)).unwrap()];
+        glo_model::episode::run_episode(&mut env, &mut agents, 0, |e| {
+            lines.push(serde_json::to_value(TraceStep::of(e)).unwrap());
+        })
+        .unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let write = |name: &str, lines: &[serde_json::Value]| {
+            let p = tmp.path().join(name);
+            let text: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+            std::fs::write(&p, text.join("\n")).unwrap();
+            p
+        };
+        let mut fewer = lines.clone();
+        fewer[4]["uav"].as_array_mut().unwrap().pop();
+        let e = format!(
+            "{:#}",
+            MissionView::from_trace(&write("fewer.jsonl", &fewer), 0).unwrap_err()
+        );
+        assert!(
+            e.contains("fewer.jsonl line 5") && e.contains("1 UAVs") && e.contains("has 2"),
+            "{e}"
+        );
+        let mut more = lines.clone();
+        let extra = more[2]["uav"][0].clone();
+        more[2]["uav"].as_array_mut().unwrap().push(extra);
+        let e = format!(
+            "{:#}",
+            MissionView::from_trace(&write("more.jsonl", &more), 0).unwrap_err()
+        );
+        assert!(
+            e.contains("more.jsonl line 3") && e.contains("3 UAVs"),
+            "{e}"
+        );
+        let mut none = lines.clone();
+        none[1]["uav"] = serde_json::json!([]);
+        let e = format!(
+            "{:#}",
+            MissionView::from_trace(&write("none.jsonl", &none), 0).unwrap_err()
+        );
+        assert!(
+            e.contains("none.jsonl line 2") && e.contains("0 UAVs"),
+            "{e}"
+        );
+        let mut bad = lines.clone();
+        bad[0]["scenario"]["area"]["x_max_m"] = serde_json::json!(-5.0);
+        let e = format!(
+            "{:#}",
+            MissionView::from_trace(&write("bad.jsonl", &bad), 0).unwrap_err()
+        );
+        assert!(
+            e.contains("bad.jsonl line 1") && e.contains("area.x_max_m"),
+            "{e}"
+        );
+        // The undamaged trace still reads.
+        assert_eq!(
+            MissionView::from_trace(&write("ok.jsonl", &lines), 0)
+                .unwrap()
+                .steps
+                .len(),
+            6
+        );
+    }
 
     #[test]
     fn a_trace_plots_to_three_pngs() {

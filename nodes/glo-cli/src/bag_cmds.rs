@@ -14,8 +14,8 @@ use glo_bag::replay::{self, ReplayOptions};
 use glo_bag::{metadata, Bag, BagWriter, WriteOptions};
 use glo_model::Model;
 use glo_nodes::config::{NodeArgs, PolicyArg, ScenarioArgs};
-use glo_nodes::dds;
 use glo_nodes::topics::Topics;
+use glo_nodes::{dds, launch};
 use serde_json::json;
 
 /// Chunk compression of the MCAP file.
@@ -327,8 +327,8 @@ impl Recorder {
         let log = run_dir.join("recorder.log");
         let exe = std::env::current_exe().context("locating glo")?;
         let err = File::create(&log).with_context(|| format!("creating {}", log.display()))?;
-        let mut child = Command::new(exe)
-            .arg("record")
+        let mut cmd = Command::new(exe);
+        cmd.arg("record")
             .arg(dir)
             .arg("--config")
             .arg(config)
@@ -336,16 +336,37 @@ impl Recorder {
             .arg(&ready)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(Stdio::from(err))
-            .spawn()
-            .context("starting the recorder (glo record)")?;
+            .stderr(Stdio::from(err));
+        // SIGTERM (the recorder closes its bag) if glo dies; glo's signals stop it too.
+        launch::catch_stop_signals();
+        launch::die_with_parent(&mut cmd);
+        let child = cmd.spawn().context("starting the recorder (glo record)")?;
+        let mut recorder = Recorder {
+            child,
+            log,
+            dir: dir.to_path_buf(),
+        };
+        if let Err(e) = launch::record_pid(run_dir, "recorder", recorder.child.id()) {
+            let _ = recorder.child.kill();
+            let _ = recorder.child.wait();
+            return Err(e);
+        }
         let until = Instant::now() + Duration::from_secs(30);
         while !ready.exists() {
+            if let Some(signal) = launch::stop_requested() {
+                let _ = recorder.stop();
+                return Err(launch::Interrupted {
+                    signal,
+                    stopped: vec!["recorder".into()],
+                }
+                .into());
+            }
+            let (child, log) = (&mut recorder.child, &recorder.log);
             if let Some(s) = child.try_wait()? {
                 bail!(
                     "the recorder exited ({s}) before it was ready; its log ({}):\n{}",
                     log.display(),
-                    tail(&log)
+                    tail(log)
                 );
             }
             if Instant::now() > until {
@@ -359,11 +380,7 @@ impl Recorder {
             std::thread::sleep(Duration::from_millis(10));
         }
         tracing::info!(bag = %dir.display(), "recorder ready");
-        Ok(Recorder {
-            child,
-            log,
-            dir: dir.to_path_buf(),
-        })
+        Ok(recorder)
     }
 
     /// SIGINT: the recorder takes what is still arriving, closes the bag and exits.

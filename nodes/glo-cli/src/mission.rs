@@ -95,7 +95,13 @@ fn absolute(p: &Path) -> Result<PathBuf> {
     std::fs::canonicalize(p).with_context(|| format!("{} not found", p.display()))
 }
 
+/// Flies one mission with the node suite and prints its summary. SIGINT, SIGTERM or SIGHUP
+/// stop every node (and the recorder, which closes its bag) and fail naming the signal; the
+/// temporary run directory is removed after a success or an interruption, kept after a
+/// failure (or always, with --log-dir). If glo is killed outright, the kernel stops the nodes
+/// (see `glo_nodes::launch`).
 pub fn mission(args: MissionArgs) -> Result<()> {
+    launch::catch_stop_signals();
     let policy = match args.policy.clone() {
         Some(p) => p,
         None => PolicyArg::Onnx(shipped_policy()),
@@ -126,6 +132,8 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         }
     };
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
+    // The pids of this run's processes (see `launch::record_pid`), none yet.
+    let _ = std::fs::remove_file(run_dir.join("pids"));
     let scenario_path = run_dir.join("scenario.toml");
     std::fs::write(&scenario_path, sc.to_toml_string())
         .with_context(|| format!("writing {}", scenario_path.display()))?;
@@ -199,12 +207,18 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         run_dir = %run_dir.display(),
         "starting the node suite"
     );
+    // An interrupted mission leaves nothing behind but what was asked for: the bag, the kept
+    // --log-dir.
+    let interrupted = |e: anyhow::Error| {
+        if temporary && e.downcast_ref::<launch::Interrupted>().is_some() {
+            let _ = std::fs::remove_dir_all(&run_dir);
+        }
+        e
+    };
     let recorder = match &args.record {
-        Some(dir) => Some(crate::bag_cmds::Recorder::start(
-            dir,
-            &config_path,
-            &run_dir,
-        )?),
+        Some(dir) => Some(
+            crate::bag_cmds::Recorder::start(dir, &config_path, &run_dir).map_err(interrupted)?,
+        ),
         None => None,
     };
     let outcome = launch::run(
@@ -213,7 +227,7 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         Duration::from_secs_f64(args.timeout_s),
     );
     let recorded = recorder.map(crate::bag_cmds::Recorder::stop).transpose();
-    let outcome = outcome?;
+    let outcome = outcome.map_err(interrupted)?;
     recorded?;
     let summary: EpisodeSummary =
         serde_json::from_str(&outcome.main_stdout).with_context(|| {

@@ -227,7 +227,8 @@ pub struct AssociationCfg {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObservationCfg {
-    /// Other UAVs closer than this are observed (default D_safe, as in the paper).
+    /// Other UAVs closer than this are observed. The paper's value is D_safe (3 m, the `paper`
+    /// preset); the default 100 m lets a UAV see another before it is on top of it (reading 17).
     pub sensing_radius_m: f64,
     /// Gains in dB are normalised as (G_dB - center) / scale.
     pub gain_db_center: f64,
@@ -236,8 +237,25 @@ pub struct ObservationCfg {
     pub noisy_gains: bool,
     /// sigma_G^2.
     pub gain_noise_var: f64,
-    /// Append the normalised remaining mission time (T - t) / T (extension, note 10).
+    /// Append the normalised remaining mission time (T - t) / T (extension, reading 10).
     pub mission_clock: bool,
+    /// Layout version of o_u: 1 is eq. 25 (plus the mission clock) as the first policies saw
+    /// it; 2 (default) makes the neighbour slots relative and adds the extension blocks below,
+    /// each switchable (reading 17). The v2-only keys are ignored under version 1.
+    pub version: u32,
+    /// v2: append the time slack to the CS, (T - t - steps to arrive) / slack_scale_steps,
+    /// clipped to [-1, 1].
+    pub time_slack: bool,
+    /// v2: the slack (in steps) that maps to 1: the feature resolves the last minutes of the
+    /// mission, where the decision to leave is taken, and saturates earlier.
+    pub slack_scale_steps: f64,
+    /// v2: append the unit vector towards the CS and d_cs over the area diagonal.
+    pub cs_vector: bool,
+    /// v2: append a map of ED counts in an N x N grid of cells centred on the UAV (counts over
+    /// the quota; 0 switches it off). A deployment knows its ED layout in advance.
+    pub ed_map_cells: usize,
+    /// v2: side of one ED map cell in metres.
+    pub ed_map_cell_m: f64,
 }
 
 /// The EE term of the reward and the headline objective (note 15).
@@ -287,6 +305,23 @@ pub struct RewardCfg {
     pub ee_objective: EeObjective,
     pub association_reward: AssociationReward,
     pub distance_norm: DistanceNorm,
+    /// Extension: cost per UAV on its EDs' total transmit power, over quota x the highest TP
+    /// (0 in eq. 28).
+    pub w_ed_power: f64,
+    /// Extension: dense time-slack cost, per step and UAV, on the steps by which it can no
+    /// longer reach the arrival radius of the CS by T (0 in eq. 28).
+    pub w_slack: f64,
+    /// Spare steps the time-slack cost asks for: it charges max(0, margin - slack) steps, so a
+    /// UAV is told to leave before it is too late, not once it is.
+    pub slack_margin_steps: f64,
+    /// Extension: reward per step for the progress towards the CS (metres over the longest
+    /// feasible step, in [0, 1]) of a UAV whose slack before the move is below the margin: the
+    /// immediate credit for flying home once it is time to (0 in eq. 28).
+    pub w_progress: f64,
+    /// Extension: soft separation cost w (1 - d / separation_m) for the nearest other UAV
+    /// closer than `separation_m` (0 in eq. 28).
+    pub w_separation: f64,
+    pub separation_m: f64,
 }
 
 /// Ablation switches (Sec. VII-D).
@@ -437,12 +472,18 @@ impl Default for AssociationCfg {
 impl Default for ObservationCfg {
     fn default() -> Self {
         ObservationCfg {
-            sensing_radius_m: 3.0,
+            sensing_radius_m: 100.0,
             gain_db_center: -95.0,
             gain_db_scale: 25.0,
             noisy_gains: false,
             gain_noise_var: 0.03,
             mission_clock: true,
+            version: 2,
+            time_slack: true,
+            slack_scale_steps: 50.0,
+            cs_vector: true,
+            ed_map_cells: 5,
+            ed_map_cell_m: 200.0,
         }
     }
 }
@@ -458,6 +499,12 @@ impl Default for RewardCfg {
             ee_objective: EeObjective::WeightedSum,
             association_reward: AssociationReward::AnyDecoded,
             distance_norm: DistanceNorm::Diagonal,
+            w_ed_power: 0.0,
+            w_slack: 0.0,
+            slack_margin_steps: 0.0,
+            w_progress: 0.0,
+            w_separation: 0.0,
+            separation_m: 10.0,
         }
     }
 }
@@ -492,7 +539,126 @@ pub const ABLATIONS: &[(&str, &[&str])] = &[
     ("fixed-association", &["association.scheme=\"fixed\""]),
 ];
 
+/// Named presets of the reward and the observation (reading 16, 17): `paper` is eq. 28 with
+/// the paper's weights and eq. 25's observation (sensing radius D_safe); `mission` is the
+/// reward designed to rank the mission above every degenerate behaviour, with observation v2
+/// (README, "The mission preset").
+pub const PRESETS: &[(&str, &[&str])] = &[
+    (
+        "paper",
+        &[
+            "reward.w_association=10.0",
+            "reward.w_ee=1e-5",
+            "reward.w_collision=200.0",
+            "reward.w_distance=2.0",
+            "reward.w_terminal=400.0",
+            "reward.ee_objective=\"weighted_sum\"",
+            "reward.association_reward=\"any_decoded\"",
+            "reward.distance_norm=\"diagonal\"",
+            "reward.w_ed_power=0.0",
+            "reward.w_slack=0.0",
+            "reward.slack_margin_steps=0.0",
+            "reward.w_progress=0.0",
+            "reward.w_separation=0.0",
+            "observation.version=1",
+            "observation.sensing_radius_m=3.0",
+        ],
+    ),
+    (
+        "mission",
+        &[
+            "reward.w_association=1.0",
+            "reward.association_reward=\"decoded_count\"",
+            "reward.ee_objective=\"global\"",
+            "reward.w_ee=2e-7",
+            "reward.w_ed_power=8.0",
+            "reward.w_collision=50.0",
+            "reward.w_separation=5.0",
+            "reward.separation_m=10.0",
+            "reward.w_distance=0.0",
+            "reward.w_slack=2.0",
+            "reward.slack_margin_steps=20.0",
+            "reward.w_progress=20.0",
+            "reward.w_terminal=500.0",
+            "reward.distance_norm=\"diagonal\"",
+            "observation.version=2",
+            "observation.sensing_radius_m=100.0",
+            "observation.time_slack=true",
+            "observation.slack_scale_steps=50.0",
+            "observation.cs_vector=true",
+            "observation.ed_map_cells=5",
+            "observation.ed_map_cell_m=200.0",
+        ],
+    ),
+];
+
+/// The overrides of a named preset (`PRESETS`), or an error listing the names.
+pub fn preset(name: &str) -> Result<&'static [&'static str], ConfigError> {
+    PRESETS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, keys)| *keys)
+        .ok_or_else(|| {
+            let names: Vec<_> = PRESETS.iter().map(|(n, _)| *n).collect();
+            ConfigError::invalid(
+                "preset",
+                format!("unknown preset `{name}` ({})", names.join(", ")),
+            )
+        })
+}
+
 impl Scenario {
+    /// Checks the keys of the observation and reward extensions (readings 16, 17).
+    fn validate_extensions(&self) -> Result<(), ConfigError> {
+        let o = &self.observation;
+        if !(1..=2).contains(&o.version) {
+            return Err(ConfigError::invalid(
+                "observation.version",
+                format!("must be 1 or 2 (got {})", o.version),
+            ));
+        }
+        if o.ed_map_cells > 16 {
+            return Err(ConfigError::invalid(
+                "observation.ed_map_cells",
+                format!("must be at most 16 (got {})", o.ed_map_cells),
+            ));
+        }
+        if !(o.slack_scale_steps.is_finite() && o.slack_scale_steps > 0.0) {
+            return Err(ConfigError::invalid(
+                "observation.slack_scale_steps",
+                format!("must be a finite number > 0 (got {})", o.slack_scale_steps),
+            ));
+        }
+        if !(o.ed_map_cell_m.is_finite() && o.ed_map_cell_m > 0.0) {
+            return Err(ConfigError::invalid(
+                "observation.ed_map_cell_m",
+                format!("must be a finite number > 0 (got {})", o.ed_map_cell_m),
+            ));
+        }
+        let r = &self.reward;
+        for (key, v) in [
+            ("reward.w_ed_power", r.w_ed_power),
+            ("reward.w_slack", r.w_slack),
+            ("reward.w_separation", r.w_separation),
+            ("reward.slack_margin_steps", r.slack_margin_steps),
+            ("reward.w_progress", r.w_progress),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError::invalid(
+                    key,
+                    format!("must be a finite number >= 0 (got {v})"),
+                ));
+            }
+        }
+        if !(r.separation_m.is_finite() && r.separation_m > 0.0) {
+            return Err(ConfigError::invalid(
+                "reward.separation_m",
+                format!("must be a finite number > 0 (got {})", r.separation_m),
+            ));
+        }
+        Ok(())
+    }
+
     /// Parses a scenario from TOML text over the defaults; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ConfigError> {
         let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
@@ -567,7 +733,34 @@ impl Scenario {
     }
 
     /// Checks every value against its allowed range; the error names the key.
+    ///
+    /// Besides each key's own range, sizes have documented upper bounds, so that no scenario
+    /// runs unbounded or allocates without limit: `time.steps` <= 100,000, `uav.count` <= 1,000,
+    /// `ed.count` <= 100,000 with `uav.count` x `ed.count` <= 10,000,000 (the gain matrix), and
+    /// `mobility.direction_steps`, `mobility.speed_steps` <= 1,000 each. `seed` is at most
+    /// i64::MAX (2^63 - 1), the largest integer TOML holds. Then the quantities the model
+    /// derives must be finite: dt = T_total / T > 0, the longest move S_max dt, the area's
+    /// diagonal squared (with H^2), the path loss of eq. 10 over the UAV and at the area's far
+    /// corner, the noise power in watts 10^((sigma^2 - 30) / 10) > 0, each TP in watts > 0,
+    /// and on the best link (highest TP, highest gain) the SNR, the Shannon rate and an ED's EE,
+    /// times U T (the bound of eq. 22's sum over time).
     pub fn validate(&self) -> Result<(), ConfigError> {
+        // The documented upper bounds (see above).
+        const MAX_STEPS: usize = 100_000;
+        const MAX_UAVS: usize = 1_000;
+        const MAX_EDS: usize = 100_000;
+        const MAX_LINKS: usize = 10_000_000;
+        const MAX_TABLE: usize = 1_000;
+        fn at_most(key: &str, v: usize, max: usize) -> Result<(), ConfigError> {
+            if v <= max {
+                Ok(())
+            } else {
+                Err(ConfigError::invalid(
+                    key,
+                    format!("must be at most {max} (got {v})"),
+                ))
+            }
+        }
         fn pos(key: &str, v: f64) -> Result<(), ConfigError> {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -635,11 +828,27 @@ impl Scenario {
                 ),
             ));
         }
+        self.validate_extensions()?;
         pos("area.x_max_m", self.area.x_max_m)?;
         pos("area.y_max_m", self.area.y_max_m)?;
         pos("time.t_total_s", self.time.t_total_s)?;
         at_least("time.steps", self.time.steps, 1)?;
+        at_most("time.steps", self.time.steps, MAX_STEPS)?;
         at_least("uav.count", self.uav.count, 1)?;
+        at_most("uav.count", self.uav.count, MAX_UAVS)?;
+        at_most("ed.count", self.ed.count, MAX_EDS)?;
+        if self.uav.count * self.ed.count > MAX_LINKS {
+            return Err(ConfigError::invalid(
+                "ed.count",
+                format!(
+                    "{} EDs with {} UAVs make {} links, more than the {MAX_LINKS} of the largest \
+                     gain matrix (uav.count x ed.count)",
+                    self.ed.count,
+                    self.uav.count,
+                    self.uav.count * self.ed.count
+                ),
+            ));
+        }
         pos("uav.altitude_m", self.uav.altitude_m)?;
         inside("uav.cs", self.uav.cs)?;
         if !self.uav.start.is_empty() && self.uav.start.len() != self.uav.count {
@@ -679,7 +888,13 @@ impl Scenario {
             ));
         }
         at_least("mobility.direction_steps", self.mobility.direction_steps, 1)?;
+        at_most(
+            "mobility.direction_steps",
+            self.mobility.direction_steps,
+            MAX_TABLE,
+        )?;
         at_least("mobility.speed_steps", self.mobility.speed_steps, 1)?;
+        at_most("mobility.speed_steps", self.mobility.speed_steps, MAX_TABLE)?;
         let ch = &self.channel;
         pos("channel.frequency_hz", ch.frequency_hz)?;
         pos("channel.speed_of_light_mps", ch.speed_of_light_mps)?;
@@ -775,6 +990,123 @@ impl Scenario {
                     self.ablation.fixed_tp_dbm, lo.tp_dbm
                 ),
             ));
+        }
+        // What the model derives from the values above must be finite too.
+        let not_finite = |key: &str, what: String| Err(ConfigError::invalid(key, what));
+        // A number in a message: plain when short, else in exponent form.
+        let n = |v: f64| {
+            if v == 0.0 || !v.is_finite() || (1e-4..1e15).contains(&v.abs()) {
+                format!("{v}")
+            } else {
+                format!("{v:e}")
+            }
+        };
+        let dt = self.dt();
+        if !(dt.is_finite() && dt > 0.0) {
+            return not_finite(
+                "time.t_total_s",
+                format!("dt = T_total / T = {} s must be a finite number > 0", n(dt)),
+            );
+        }
+        let move_m = self.uav.s_max_mps * dt;
+        if !move_m.is_finite() {
+            return not_finite(
+                "uav.s_max_mps",
+                format!("the longest move S_max dt = {} m is not finite", n(move_m)),
+            );
+        }
+        let (x, y, h) = (self.area.x_max_m, self.area.y_max_m, self.uav.altitude_m);
+        if !(x * x + y * y + h * h).is_finite() {
+            let key = if h >= x.max(y) {
+                "uav.altitude_m"
+            } else if x >= y {
+                "area.x_max_m"
+            } else {
+                "area.y_max_m"
+            };
+            return not_finite(
+                key,
+                format!(
+                    "the squared distances of the model overflow (x_max^2 + y_max^2 + H^2 with \
+                     x_max = {}, y_max = {}, H = {} m)",
+                    n(x),
+                    n(y),
+                    n(h)
+                ),
+            );
+        }
+        let near = crate::channel::path_loss_db(ch, h, 0.0);
+        let far = crate::channel::path_loss_db(ch, h, x.hypot(y));
+        if !(near.is_finite() && far.is_finite()) {
+            return not_finite(
+                "channel.frequency_hz",
+                format!(
+                    "the path loss of eq. 10 is {} dB below the UAV and {} dB at the area's far \
+                     corner: 4 pi f / c (channel.frequency_hz over channel.speed_of_light_mps) \
+                     must keep it finite",
+                    n(near),
+                    n(far)
+                ),
+            );
+        }
+        let noise_w = crate::channel::dbm_to_watts(ch.noise_dbm);
+        if !(noise_w.is_finite() && noise_w > 0.0) {
+            return not_finite(
+                "channel.noise_dbm",
+                format!(
+                    "{} dBm is {} W: the noise power must be a finite number of watts > 0",
+                    n(ch.noise_dbm),
+                    n(noise_w)
+                ),
+            );
+        }
+        let mut tp_w = Vec::with_capacity(lo.tp_dbm.len());
+        for (i, &t) in lo.tp_dbm.iter().enumerate() {
+            let w = crate::channel::dbm_to_watts(t);
+            if !(w.is_finite() && w > 0.0) {
+                return not_finite(
+                    &format!("lora.tp_dbm[{i}]"),
+                    format!(
+                        "{} dBm is {} W: a transmit power must be a finite number of watts > 0",
+                        n(t),
+                        n(w)
+                    ),
+                );
+            }
+            tp_w.push(w);
+        }
+        let tp_max = tp_w.iter().copied().fold(0.0, f64::max);
+        let tp_min = tp_w.iter().copied().fold(f64::INFINITY, f64::min);
+        let gain = crate::channel::gain_from_path_loss(near);
+        let snr = tp_max * gain / noise_w;
+        let rate = ch.bandwidth_hz * (1.0 + snr).log2();
+        let ee = rate / (tp_min + lo.p_circuit_w);
+        let ee_sum = ee * (self.uav.count as f64) * (self.time.steps as f64);
+        let best = format!(
+            "on the best link (TP {} W, gain {:.1} dB, noise {} W) the SNR is {}, the rate {} \
+             bit/s, an ED's EE {} bit/J and U T times it {}",
+            n(tp_max),
+            -near,
+            n(noise_w),
+            n(snr),
+            n(rate),
+            n(ee),
+            n(ee_sum)
+        );
+        if !snr.is_finite() {
+            return not_finite(
+                "channel.noise_dbm",
+                format!("{best}: the SNR must be finite"),
+            );
+        }
+        if !rate.is_finite() {
+            return not_finite(
+                "channel.bandwidth_hz",
+                format!("{best}: the rate must be finite"),
+            );
+        }
+        if !ee_sum.is_finite() {
+            return not_finite("lora.tp_dbm", format!("{best}: the EE must be finite"));
         }
         Ok(())
     }

@@ -42,6 +42,8 @@ pub struct Model {
     pub diagonal_m: f64,
     /// End point of each UAV near the CS (return-to-home failsafe), from its start bearing.
     pub home: Vec<Vector2<f64>>,
+    /// Quota x the highest TP in watts: the scale of the ED power cost (reward extension).
+    pub ed_power_scale_w: f64,
     /// Index of the ablation's fixed SF and TP in the action tables.
     pub fixed_sf_idx: usize,
     pub fixed_tp_idx: usize,
@@ -132,6 +134,10 @@ impl Model {
             starts,
             home,
             diagonal_m: sc.area.x_max_m.hypot(sc.area.y_max_m),
+            ed_power_scale_w: sc.association.quota.max(1) as f64
+                * crate::channel::dbm_to_watts(
+                    sc.lora.tp_dbm.iter().copied().fold(f64::MIN, f64::max),
+                ),
             fixed_sf_idx,
             fixed_tp_idx,
             scenario,
@@ -506,7 +512,21 @@ impl Env {
             EeObjective::WeightedSum => last.ee_sys,
             EeObjective::Global => last.ee_global,
         };
+        let power_scale = m.ed_power_scale_w;
         for u in 0..n {
+            let nearest_uav_m = (0..n)
+                .filter(|&w| w != u)
+                .map(|w| (self.pos[w] - self.pos[u]).norm())
+                .fold(f64::INFINITY, f64::min);
+            let slack = m.obs.time_slack_steps(&self.pos[u], self.t);
+            let margin = m.scenario.reward.slack_margin_steps;
+            let urgent = m.obs.time_slack_steps(&last.pos[u], last.t) < margin;
+            let urgent_progress = if urgent && m.obs.max_step_m > 0.0 {
+                let before = (last.pos[u] - m.mobility.cs).norm();
+                ((before - last.d_cs_m[u]) / m.obs.max_step_m).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             last.reward[u] = reward::agent_reward(
                 &m.scenario.reward,
                 m.diagonal_m,
@@ -517,6 +537,10 @@ impl Env {
                     d_cs_m: last.d_cs_m[u],
                     last_step: last.done,
                     arrived: last.arrived[u],
+                    ed_power_frac: last.links.ed_tx_power_w[u] / power_scale,
+                    slack_deficit_steps: (margin - slack).max(0.0),
+                    nearest_uav_m,
+                    urgent_progress,
                 },
             );
         }
@@ -578,6 +602,7 @@ impl Env {
                 self.t,
                 mine,
                 others,
+                eds,
                 Some(&mut self.noise_rngs[u]),
             );
         }

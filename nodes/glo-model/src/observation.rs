@@ -12,8 +12,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::Scenario;
 
-/// Version of the observation layout; bump it whenever the layout or a normalisation changes.
-pub const OBSERVATION_VERSION: u32 = 1;
+/// The newest version of the observation layout; bump it whenever the layout or a
+/// normalisation changes. A scenario picks its version with `observation.version`.
+pub const OBSERVATION_VERSION: u32 = 2;
 
 /// Features of one associated-ED slot: x, y, gain, present.
 pub const ED_SLOT: usize = 4;
@@ -47,13 +48,33 @@ pub struct ObservationLayout {
     pub steps: usize,
     /// Std-dev of the noise added to observed gain features (0: none).
     pub gain_noise_std: f64,
+    /// v2 blocks (all off under version 1): relative neighbour slots, time slack, CS vector,
+    /// ED map of `ed_map_cells` x `ed_map_cells` cells of `ed_map_cell_m`.
+    pub time_slack: bool,
+    pub slack_scale_steps: f64,
+    pub cs_vector: bool,
+    pub ed_map_cells: usize,
+    pub ed_map_cell_m: f64,
+    /// Arrival radius of the CS and the longest feasible step (m), for the time slack.
+    pub arrival_radius_m: f64,
+    pub max_step_m: f64,
 }
 
 impl ObservationLayout {
     /// The layout of a scenario.
     pub fn new(sc: &Scenario) -> Self {
+        let max_step_m = crate::mobility::Mobility::new(sc).max_feasible_speed_mps() * sc.dt();
+        let o = &sc.observation;
+        let v2 = o.version >= 2;
         ObservationLayout {
-            version: OBSERVATION_VERSION,
+            version: o.version,
+            time_slack: v2 && o.time_slack,
+            slack_scale_steps: o.slack_scale_steps,
+            cs_vector: v2 && o.cs_vector,
+            ed_map_cells: if v2 { o.ed_map_cells } else { 0 },
+            ed_map_cell_m: o.ed_map_cell_m,
+            arrival_radius_m: sc.uav.arrival_radius_m,
+            max_step_m,
             n_uavs: sc.uav.count,
             ed_slots: sc.association.quota,
             mission_clock: sc.observation.mission_clock,
@@ -85,9 +106,44 @@ impl ObservationLayout {
         self.neighbour_offset() + NEIGHBOUR_SLOT * (self.n_uavs - 1)
     }
 
-    /// Length of o_u: 5 + 4 Lambda_max + 3 (U - 1) (+ 1 with the mission clock).
-    pub fn dim(&self) -> usize {
+    /// Offset of the time slack feature (v2, when on).
+    pub fn slack_offset(&self) -> usize {
         self.clock_offset() + usize::from(self.mission_clock)
+    }
+
+    /// Offset of the CS vector block (v2, when on).
+    pub fn cs_vector_offset(&self) -> usize {
+        self.slack_offset() + usize::from(self.time_slack)
+    }
+
+    /// Offset of the ED map block (v2, when on).
+    pub fn ed_map_offset(&self) -> usize {
+        self.cs_vector_offset() + 3 * usize::from(self.cs_vector)
+    }
+
+    /// Whether the neighbour slots hold offsets from the UAV (v2) or absolute positions (v1).
+    pub fn relative_neighbours(&self) -> bool {
+        self.version >= 2
+    }
+
+    /// Length of o_u: 5 + 4 Lambda_max + 3 (U - 1) (+ 1 with the mission clock), and under v2
+    /// (+ 1 time slack) (+ 3 CS vector) (+ N^2 ED map cells).
+    pub fn dim(&self) -> usize {
+        self.ed_map_offset() + self.ed_map_cells * self.ed_map_cells
+    }
+
+    /// Time slack of a UAV at `pos` at step t, in steps: T - t minus the steps it needs to
+    /// reach the arrival radius of the CS at the fastest feasible speed (reading 17).
+    pub fn time_slack_steps(&self, pos: &Vector2<f64>, t: usize) -> f64 {
+        let d = (pos - Vector2::new(self.cs[0], self.cs[1])).norm();
+        let need = if self.max_step_m > 0.0 {
+            ((d - self.arrival_radius_m).max(0.0) / self.max_step_m).ceil()
+        } else if d <= self.arrival_radius_m {
+            0.0
+        } else {
+            self.steps as f64
+        };
+        self.steps as f64 - t as f64 - need
     }
 
     /// The named blocks, for model cards and for anyone decoding an observation.
@@ -108,15 +164,48 @@ impl ObservationLayout {
                 ED_SLOT * self.ed_slots,
                 "per slot [2 x / area - 1, 2 y / area - 1, (G_dB - gain_db_center) / gain_db_scale (+ noise), present], ED index order, zero-padded",
             ),
-            f(
-                "neighbours",
-                self.neighbour_offset(),
-                NEIGHBOUR_SLOT * (self.n_uavs - 1),
-                "per slot [2 x / area - 1, 2 y / area - 1, present] for other UAVs within sensing_radius_m, UAV index order, zero-padded",
-            ),
+            if self.relative_neighbours() {
+                f(
+                    "neighbours",
+                    self.neighbour_offset(),
+                    NEIGHBOUR_SLOT * (self.n_uavs - 1),
+                    "per slot [(x - x_u) / sensing_radius_m, (y - y_u) / sensing_radius_m, present] for other UAVs within sensing_radius_m, UAV index order, zero-padded",
+                )
+            } else {
+                f(
+                    "neighbours",
+                    self.neighbour_offset(),
+                    NEIGHBOUR_SLOT * (self.n_uavs - 1),
+                    "per slot [2 x / area - 1, 2 y / area - 1, present] for other UAVs within sensing_radius_m, UAV index order, zero-padded",
+                )
+            },
         ];
         if self.mission_clock {
             v.push(f("remaining_time", self.clock_offset(), 1, "(T - t) / T"));
+        }
+        if self.time_slack {
+            v.push(f(
+                "time_slack",
+                self.slack_offset(),
+                1,
+                "(T - t - ceil(max(0, d_cs - arrival_radius) / max_step)) / slack_scale_steps, clipped to [-1, 1]",
+            ));
+        }
+        if self.cs_vector {
+            v.push(f(
+                "cs_vector",
+                self.cs_vector_offset(),
+                3,
+                "[(x_cs - x) / d_cs, (y_cs - y) / d_cs, d_cs / area diagonal] ([0, 0, 0] at the CS)",
+            ));
+        }
+        if self.ed_map_cells > 0 {
+            v.push(f(
+                "ed_map",
+                self.ed_map_offset(),
+                self.ed_map_cells * self.ed_map_cells,
+                "EDs per cell / quota, N x N cells of ed_map_cell_m centred on the UAV, row-major from the south-west cell (east fastest)",
+            ));
         }
         v
     }
@@ -157,7 +246,9 @@ impl ObservationLayout {
     /// Writes o_u[t] (eq. 25) into `out` (length `dim()`): own position, propulsion power kappa_u,
     /// CS, up to Lambda_max associated EDs `(position, gain in dB)`, the other UAVs
     /// (`others`, all of them: those beyond the sensing radius are left out here), and the
-    /// remaining time. With `noise`, N(0, sigma_G^2) is added to each present gain feature.
+    /// remaining time; under v2 also the time slack, the CS vector and the map of the ED layout
+    /// `ed_layout` (reading 17). With `noise`, N(0, sigma_G^2) is added to each present gain
+    /// feature.
     #[allow(clippy::too_many_arguments)]
     pub fn write<R: Rng>(
         &self,
@@ -167,6 +258,7 @@ impl ObservationLayout {
         t: usize,
         eds: impl Iterator<Item = (Vector2<f64>, f64)>,
         others: impl Iterator<Item = Vector2<f64>>,
+        ed_layout: &[Vector2<f64>],
         noise: Option<&mut R>,
     ) {
         debug_assert_eq!(out.len(), self.dim());
@@ -202,14 +294,52 @@ impl ObservationLayout {
             }
             if (q - pos).norm_squared() <= r2 {
                 let o = base + NEIGHBOUR_SLOT * k;
-                out[o] = self.norm_x(q.x);
-                out[o + 1] = self.norm_y(q.y);
+                if self.relative_neighbours() {
+                    out[o] = ((q.x - pos.x) / self.sensing_radius_m) as f32;
+                    out[o + 1] = ((q.y - pos.y) / self.sensing_radius_m) as f32;
+                } else {
+                    out[o] = self.norm_x(q.x);
+                    out[o + 1] = self.norm_y(q.y);
+                }
                 out[o + 2] = 1.0;
                 k += 1;
             }
         }
         if self.mission_clock {
             out[self.clock_offset()] = (self.steps.saturating_sub(t)) as f32 / self.steps as f32;
+        }
+        if self.time_slack {
+            let s = self.time_slack_steps(pos, t) / self.slack_scale_steps;
+            out[self.slack_offset()] = s.clamp(-1.0, 1.0) as f32;
+        }
+        if self.cs_vector {
+            let d = Vector2::new(self.cs[0], self.cs[1]) - pos;
+            let n = d.norm();
+            let o = self.cs_vector_offset();
+            if n > 1e-9 {
+                out[o] = (d.x / n) as f32;
+                out[o + 1] = (d.y / n) as f32;
+            }
+            out[o + 2] = (n / self.area[0].hypot(self.area[1])) as f32;
+        }
+        if self.ed_map_cells > 0 {
+            self.write_ed_map(&mut out[self.ed_map_offset()..], pos, ed_layout);
+        }
+    }
+
+    /// The ED map block: counts of `ed_layout` in N x N cells of `ed_map_cell_m` centred on
+    /// `pos`, each over the quota Lambda_max (row-major from the south-west cell).
+    fn write_ed_map(&self, out: &mut [f32], pos: &Vector2<f64>, ed_layout: &[Vector2<f64>]) {
+        let n = self.ed_map_cells;
+        let c = self.ed_map_cell_m;
+        let half = n as f64 * c / 2.0;
+        let w = 1.0 / self.ed_slots.max(1) as f32;
+        for g in ed_layout {
+            let fx = ((g.x - pos.x + half) / c).floor();
+            let fy = ((g.y - pos.y + half) / c).floor();
+            if fx >= 0.0 && fy >= 0.0 && fx < n as f64 && fy < n as f64 {
+                out[fy as usize * n + fx as usize] += w;
+            }
         }
     }
 

@@ -829,6 +829,10 @@ fn eq28_29_agent_and_team_reward() {
         d_cs_m: 500.0,
         last_step: false,
         arrived: false,
+        ed_power_frac: 0.0,
+        slack_deficit_steps: 0.0,
+        nearest_uav_m: f64::INFINITY,
+        urgent_progress: 0.0,
     };
     // 10 * 1 + 1e-5 * 5e6 - 0 - 2 * 500 / 1414.213562373095 = 59.29289321881346
     let ra = reward::agent_reward(&cfg, diag, &a);
@@ -840,6 +844,10 @@ fn eq28_29_agent_and_team_reward() {
         d_cs_m: 1000.0,
         last_step: true,
         arrived: false,
+        ed_power_frac: 0.0,
+        slack_deficit_steps: 0.0,
+        nearest_uav_m: f64::INFINITY,
+        urgent_progress: 0.0,
     };
     // 0 + 20 - 200 - 2 * 1000 / 1414.213562373095 - 400 (terminal) = -581.4142135623731
     let rb = reward::agent_reward(&cfg, diag, &b);
@@ -851,6 +859,10 @@ fn eq28_29_agent_and_team_reward() {
         d_cs_m: 10.0,
         last_step: true,
         arrived: true,
+        ed_power_frac: 0.0,
+        slack_deficit_steps: 0.0,
+        nearest_uav_m: f64::INFINITY,
+        urgent_progress: 0.0,
     };
     // 10 + 20 - 0 - 2 * 10 / 1414.213562373095 - 0 (arrived) = 29.985857864376268
     let rc = reward::agent_reward(&cfg, diag, &c);
@@ -875,6 +887,10 @@ fn eq28_reward_options() {
         d_cs_m: 500.0,
         last_step: false,
         arrived: false,
+        ed_power_frac: 0.0,
+        slack_deficit_steps: 0.0,
+        nearest_uav_m: f64::INFINITY,
+        urgent_progress: 0.0,
     };
     // 10 * 3 + 50 - 2 * 500 / 1414.213562373095 = 79.29289321881345
     close(reward::agent_reward(&count, diag, &a), 79.29289321881345);
@@ -990,9 +1006,16 @@ fn action_out_of_range_errors_name_the_component() {
 // ---------------------------------------------------------------------------------------------
 
 // dim = 5 + 4 Lambda_max + 3 (U - 1) + 1 = 5 + 64 + 3 + 1 = 73 for U = 2, Lambda_max = 16.
+/// The paper's observation (layout version 1, sensing radius D_safe).
+fn paper() -> Scenario {
+    Scenario::default()
+        .with_overrides(glo_model::config::preset("paper").unwrap())
+        .unwrap()
+}
+
 #[test]
 fn eq25_observation_and_state_dims() {
-    let sc = Scenario::default();
+    let sc = paper();
     let obs = ObservationLayout::new(&sc);
     assert_eq!(obs.dim(), 73);
     assert_eq!(obs.neighbour_offset(), 69);
@@ -1026,7 +1049,7 @@ fn eq25_observation_and_state_dims() {
 // neighbour (251, 751), 1.414 m away <= 3 -> (-0.498, 0.502, 1); clock t = 100: 300/400 = 0.75.
 #[test]
 fn eq25_observation_write_hand_case() {
-    let obs = ObservationLayout::new(&Scenario::default());
+    let obs = ObservationLayout::new(&paper());
     let mut out = vec![9.0f32; obs.dim()];
     let eds = vec![(v2(100.0, 900.0), -90.0), (v2(500.0, 500.0), -120.0)];
     obs.write(
@@ -1036,6 +1059,7 @@ fn eq25_observation_write_hand_case() {
         100,
         eds.into_iter(),
         std::iter::once(v2(251.0, 751.0)),
+        &[],
         None::<&mut ChaCha8Rng>,
     );
     let mut expected = vec![0.0f32; 73];
@@ -1058,6 +1082,7 @@ fn eq25_observation_write_hand_case() {
         400,
         std::iter::empty(),
         std::iter::once(v2(253.0, 754.0)),
+        &[],
         None::<&mut ChaCha8Rng>,
     );
     assert!(out[5..].iter().all(|&x| x == 0.0));
@@ -1082,6 +1107,7 @@ fn eq25_noisy_gains_touch_only_gain_features() {
         100,
         eds(),
         std::iter::empty(),
+        &[],
         None::<&mut ChaCha8Rng>,
     );
     let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -1092,6 +1118,7 @@ fn eq25_noisy_gains_touch_only_gain_features() {
         100,
         eds(),
         std::iter::empty(),
+        &[],
         Some(&mut rng),
     );
     for i in 0..obs.dim() {
@@ -1199,4 +1226,170 @@ fn config_defaults_round_trip_through_toml() {
     close(d.association.r_comm_m, 500.0);
     close(d.propulsion.p_max_w, 300.0);
     close(d.uav.arrival_radius_m, 15.0);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Observation v2 (reading 17) and the mission reward's extension terms (reading 16).
+// ---------------------------------------------------------------------------------------------
+
+// Default scenario (v2): dim = 73 + 1 (slack) + 3 (CS vector) + 25 (5 x 5 ED map) = 102.
+// UAV at (250, 750), t = 100, T = 400, CS (900, 900), arrival radius 15 m. Fastest feasible
+// speed 24 m/s (30 m/s needs more than P_max = 300 W), dt 0.5 s: 12 m per step.
+// d_cs = hypot(650, 150) = 667.0832032063167; need = ceil((667.0832 - 15) / 12) = ceil(54.34)
+// = 55 steps; slack = 400 - 100 - 55 = 245 -> 245 / 50 (slack scale) = 4.9, clipped to 1.
+// CS vector: (650, 150) / 667.0832 = (0.974391195694, 0.224859506699); d / diag(1414.2136)
+// = 0.471699056603.
+// Neighbour (260, 720), 31.62 m away (< 100): relative (10 / 100, -30 / 100, 1) = (0.1, -0.3, 1).
+// ED map: 5 x 5 cells of 200 m centred on the UAV: x from -250, y from 250. EDs (0, 800):
+// cell x floor((0 - 250 + 500) / 200) = 1, y floor((800 - 750 + 500) / 200) = 2 -> index 11;
+// (300, 760): x floor(550 / 200) = 2, y floor(510 / 200) = 2 -> 12; (310, 790): 12 too;
+// (900, 900): x floor(1150 / 200) = 5, outside. Counts / quota 16: [11] = 0.0625, [12] = 0.125.
+#[test]
+fn observation_v2_hand_case() {
+    let obs = ObservationLayout::new(&Scenario::default());
+    assert_eq!(obs.version, 2);
+    assert_eq!(obs.dim(), 102);
+    assert_eq!(
+        (
+            obs.slack_offset(),
+            obs.cs_vector_offset(),
+            obs.ed_map_offset()
+        ),
+        (73, 74, 77)
+    );
+    let covered: usize = obs.fields().iter().map(|f| f.len).sum();
+    assert_eq!(covered, 102);
+    let layout = [
+        v2(0.0, 800.0),
+        v2(300.0, 760.0),
+        v2(310.0, 790.0),
+        v2(900.0, 900.0),
+    ];
+    let mut out = vec![9.0f32; obs.dim()];
+    obs.write(
+        &mut out,
+        &v2(250.0, 750.0),
+        168.49,
+        100,
+        std::iter::empty(),
+        std::iter::once(v2(260.0, 720.0)),
+        &layout,
+        None::<&mut ChaCha8Rng>,
+    );
+    let mut expected = vec![0.0f32; 102];
+    expected[..5].copy_from_slice(&[-0.5, 0.5, 0.561_633_3, 0.8, 0.8]);
+    expected[69..72].copy_from_slice(&[0.1, -0.3, 1.0]);
+    expected[72] = 0.75;
+    expected[73] = 1.0;
+    expected[74..77].copy_from_slice(&[0.974_391_2, 0.224_859_5, 0.471_699_06]);
+    expected[77 + 11] = 0.0625;
+    expected[77 + 12] = 0.125;
+    for (i, (a, e)) in out.iter().zip(&expected).enumerate() {
+        assert!(
+            (a - e).abs() <= F32_ABS,
+            "feature {i}: got {a}, expected {e}"
+        );
+    }
+    // Late in the mission the slack is negative: t = 380 -> 400 - 380 - 55 = -35 -> -35 / 50 = -0.7.
+    obs.write(
+        &mut out,
+        &v2(250.0, 750.0),
+        168.49,
+        380,
+        std::iter::empty(),
+        std::iter::empty(),
+        &layout,
+        None::<&mut ChaCha8Rng>,
+    );
+    close_f32(out[73], -0.7);
+    // Within the arrival radius nothing is needed: slack = T - t; the CS vector is zero at the CS.
+    close(obs.time_slack_steps(&v2(905.0, 905.0), 10), 390.0);
+    obs.write(
+        &mut out,
+        &v2(900.0, 900.0),
+        168.49,
+        10,
+        std::iter::empty(),
+        std::iter::empty(),
+        &layout,
+        None::<&mut ChaCha8Rng>,
+    );
+    assert_eq!(&out[74..77], &[0.0, 0.0, 0.0]);
+}
+
+// Each v2 block can be switched off, and version 1 ignores them all.
+#[test]
+fn observation_v2_blocks_switch_off() {
+    let dim = |sets: &[&str]| {
+        ObservationLayout::new(&Scenario::default().with_overrides(sets).unwrap()).dim()
+    };
+    assert_eq!(dim(&["observation.time_slack=false"]), 101);
+    assert_eq!(dim(&["observation.cs_vector=false"]), 99);
+    assert_eq!(dim(&["observation.ed_map_cells=0"]), 77);
+    assert_eq!(dim(&["observation.ed_map_cells=3"]), 86);
+    assert_eq!(dim(&["observation.version=1"]), 73);
+    let e = Scenario::default()
+        .with_overrides(&["observation.version=3"])
+        .unwrap_err();
+    assert!(e.to_string().contains("observation.version"), "{e}");
+}
+
+// The extension terms, worked out by hand: w_p = 1, w_s = 1, w_sep = 5, separation 10 m, the
+// rest zero. ED power fraction 0.0625, deficit 3 steps, nearest UAV 4 m:
+// -0.0625 - 3 - 5 * (1 - 4 / 10) = -6.0625. A UAV 12 m away (> 10 m) costs nothing.
+#[test]
+fn reward_extension_terms_hand_case() {
+    let cfg = RewardCfg {
+        w_association: 0.0,
+        w_ee: 0.0,
+        w_collision: 0.0,
+        w_distance: 0.0,
+        w_terminal: 0.0,
+        w_ed_power: 1.0,
+        w_slack: 1.0,
+        w_separation: 5.0,
+        separation_m: 10.0,
+        ..RewardCfg::default()
+    };
+    let x = RewardInputs {
+        decoded: 16,
+        ee_bit_per_j: 7e6,
+        collision: false,
+        d_cs_m: 300.0,
+        last_step: false,
+        arrived: false,
+        ed_power_frac: 0.0625,
+        slack_deficit_steps: 3.0,
+        nearest_uav_m: 4.0,
+        urgent_progress: 0.0,
+    };
+    close(reward::agent_reward(&cfg, 1414.0, &x), -6.0625);
+    let far = RewardInputs {
+        nearest_uav_m: 12.0,
+        ..x
+    };
+    close(reward::agent_reward(&cfg, 1414.0, &far), -3.0625);
+    // w_g = 10 and a full step of progress while urgent: -3.0625 + 10 * 1 = 6.9375.
+    let home = RewardInputs {
+        urgent_progress: 1.0,
+        ..far
+    };
+    let with_progress = RewardCfg {
+        w_progress: 10.0,
+        ..cfg.clone()
+    };
+    close(reward::agent_reward(&with_progress, 1414.0, &home), 6.9375);
+    // The paper's weights ignore the extension inputs: eq. 28 as written.
+    let paper = RewardCfg::default();
+    let plain = RewardInputs {
+        ed_power_frac: 0.0,
+        slack_deficit_steps: 0.0,
+        nearest_uav_m: f64::INFINITY,
+        urgent_progress: 0.0,
+        ..x
+    };
+    close(
+        reward::agent_reward(&paper, 1414.0, &x),
+        reward::agent_reward(&paper, 1414.0, &plain),
+    );
 }

@@ -93,6 +93,11 @@ pub struct ScenarioArgs {
     /// random-association, fixed-association; repeatable.
     #[arg(long, value_name = "NAME")]
     pub ablation: Vec<String>,
+    /// Reward and observation preset, applied before the ablations and --set: `paper`
+    /// (eq. 28 with the paper's weights, eq. 25's observation with sensing radius D_safe) or
+    /// `mission` (the reward that ranks the mission first, observation v2); see `glo scenario`.
+    #[arg(long, value_name = "NAME")]
+    pub preset: Option<String>,
 }
 
 /// The training scenario recorded in a policy's model card.
@@ -147,7 +152,28 @@ impl ScenarioArgs {
             sets.push(format!("ed.count={v}"));
         }
         if let Some(s) = self.seed {
+            // A scenario is TOML, whose integers are signed 64-bit: a larger u64 would reach the
+            // override as a string and fail as a type error; say what the limit is instead.
+            if i64::try_from(s).is_err() {
+                return Err(glo_model::ConfigError::invalid(
+                    "seed",
+                    format!(
+                        "must be at most {} (scenarios are TOML, whose integers are signed \
+                         64-bit; got {s})",
+                        i64::MAX
+                    ),
+                )
+                .with_origin(&format!("--seed {s}"))
+                .into());
+            }
             sets.push(format!("seed={s}"));
+        }
+        if let Some(name) = &self.preset {
+            sets.extend(
+                glo_model::config::preset(name)?
+                    .iter()
+                    .map(|k| k.to_string()),
+            );
         }
         for name in &self.ablation {
             let Some((_, keys)) = ABLATIONS.iter().find(|(n, _)| n == name) else {

@@ -207,6 +207,7 @@ impl Gateway {
             step as usize,
             eds,
             others,
+            &m.eds,
             Some(&mut self.noise),
         );
         let action = self.agent.act(&self.obs);

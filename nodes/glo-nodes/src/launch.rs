@@ -4,11 +4,25 @@
 //!
 //! A node that dies early stops the mission: the others are stopped and the error names the
 //! node, its exit status and the tail of its log.
+//!
+//! Supervision: no child outlives the launcher.
+//! - SIGINT, SIGTERM or SIGHUP to the launcher (`catch_stop_signals`, which `run` installs) stop
+//!   the suite as its end does: SIGINT to every node, SIGKILL after a grace period, and `run`
+//!   fails with `Interrupted`, naming the signal and the nodes it stopped.
+//! - If the launcher dies without a chance to do so (SIGKILL, a crash), the kernel sends every
+//!   child SIGTERM (`die_with_parent`: Linux `PR_SET_PDEATHSIG`, set between fork and exec, so
+//!   there is no window in which the child runs without it; a child whose launcher died before
+//!   that point does not start). The nodes stop on SIGTERM as on SIGINT. This watches the
+//!   launching *thread*: launch from a thread that lives as long as the launcher (glo uses its
+//!   main thread).
+//! - Each child's name and pid are appended to `RUN_DIR/pids` (`record_pid`), one `NAME PID`
+//!   line each, for tools and tests.
 
 use std::fs::File;
-use std::io::Read;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
@@ -16,6 +30,97 @@ use serde::Deserialize;
 
 /// The suite description shipped in `launch_scripts/suite.toml`.
 pub const DEFAULT_SUITE: &str = include_str!("../../../launch_scripts/suite.toml");
+
+/// The launcher was asked to stop by a signal; the processes it had started were stopped.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("interrupted by {signal}: stopped {}", names(.stopped))]
+pub struct Interrupted {
+    /// The signal's name (SIGINT, SIGTERM, SIGHUP).
+    pub signal: &'static str,
+    /// The processes that were stopped.
+    pub stopped: Vec<String>,
+}
+
+fn names(stopped: &[String]) -> String {
+    if stopped.is_empty() {
+        "nothing (no process had started)".into()
+    } else {
+        stopped.join(", ")
+    }
+}
+
+static STOP_SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_stop_signal(sig: libc::c_int) {
+    // Only an atomic store: async-signal-safe.
+    STOP_SIGNAL.store(sig, Ordering::SeqCst);
+}
+
+/// Makes SIGINT, SIGTERM and SIGHUP request a stop (`stop_requested`) instead of killing the
+/// process at once, so that it can stop its children first; idempotent.
+pub fn catch_stop_signals() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+            // SAFETY: the handler only stores to an atomic; the sigaction is fully initialised.
+            unsafe {
+                let mut sa: libc::sigaction = std::mem::zeroed();
+                sa.sa_sigaction = on_stop_signal as extern "C" fn(libc::c_int) as usize;
+                sa.sa_flags = libc::SA_RESTART;
+                libc::sigemptyset(&mut sa.sa_mask);
+                libc::sigaction(sig, &sa, std::ptr::null_mut());
+            }
+        }
+    });
+}
+
+/// The name of the signal that requested a stop since `catch_stop_signals`, if one did.
+pub fn stop_requested() -> Option<&'static str> {
+    match STOP_SIGNAL.load(Ordering::SeqCst) {
+        0 => None,
+        libc::SIGINT => Some("SIGINT"),
+        libc::SIGTERM => Some("SIGTERM"),
+        libc::SIGHUP => Some("SIGHUP"),
+        _ => Some("a signal"),
+    }
+}
+
+/// Makes the process `cmd` starts receive SIGTERM when the calling thread (the launcher) dies
+/// (Linux `PR_SET_PDEATHSIG`; elsewhere a no-op).
+pub fn die_with_parent(cmd: &mut Command) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        let parent = std::process::id() as libc::pid_t;
+        // SAFETY: the closure runs between fork and exec and calls only async-signal-safe
+        // functions (prctl, getppid) without allocating.
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // The launcher died before the prctl: do not start an orphan.
+                if libc::getppid() != parent {
+                    return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+                }
+                Ok(())
+            });
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = cmd;
+}
+
+/// Appends `NAME PID` to `dir/pids`, the list of the processes a launcher started.
+pub fn record_pid(dir: &Path, name: &str, pid: u32) -> Result<()> {
+    let path = dir.join("pids");
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    writeln!(f, "{name} {pid}").with_context(|| format!("writing {}", path.display()))
+}
 
 /// One process of the suite.
 #[derive(Debug, Clone, Deserialize)]
@@ -171,13 +276,26 @@ fn stop_all(running: &mut [Running], grace: Duration) -> Vec<(String, Option<Exi
     out
 }
 
-/// Starts the processes with stderr to `log_dir/NAME.log`, waits for the main one (at most
-/// `timeout`), stops the others, and returns the main node's stdout.
+/// Starts the processes with stderr to `log_dir/NAME.log` (and their pids in `log_dir/pids`),
+/// waits for the main one (at most `timeout`), stops the others, and returns the main node's
+/// stdout. SIGINT, SIGTERM or SIGHUP meanwhile stop every process and fail with `Interrupted`;
+/// if the launcher dies, the kernel sends them SIGTERM (see the module documentation).
 pub fn run(processes: &[Process], log_dir: &Path, timeout: Duration) -> Result<Outcome> {
+    catch_stop_signals();
     std::fs::create_dir_all(log_dir)
         .with_context(|| format!("creating the log directory {}", log_dir.display()))?;
     let mut running: Vec<Running> = Vec::new();
+    let interrupted = |running: &mut Vec<Running>, signal: &'static str| {
+        stop_all(running, Duration::from_secs(2));
+        Interrupted {
+            signal,
+            stopped: running.iter().map(|r| r.name.clone()).collect(),
+        }
+    };
     for p in processes {
+        if let Some(sig) = stop_requested() {
+            return Err(interrupted(&mut running, sig).into());
+        }
         let log = log_dir.join(format!("{}.log", p.name));
         let err = File::create(&log).with_context(|| format!("creating {}", log.display()))?;
         let mut cmd = Command::new(&p.program);
@@ -189,14 +307,22 @@ pub fn run(processes: &[Process], log_dir: &Path, timeout: Duration) -> Result<O
             } else {
                 Stdio::null()
             });
+        die_with_parent(&mut cmd);
         tracing::debug!(node = %p.name, program = %p.program.display(), args = ?p.args, "starting");
         match cmd.spawn() {
-            Ok(child) => running.push(Running {
-                name: p.name.clone(),
-                child,
-                log,
-                main: p.main,
-            }),
+            Ok(child) => {
+                let pid = child.id();
+                running.push(Running {
+                    name: p.name.clone(),
+                    child,
+                    log,
+                    main: p.main,
+                });
+                if let Err(e) = record_pid(log_dir, &p.name, pid) {
+                    stop_all(&mut running, Duration::from_secs(2));
+                    return Err(e);
+                }
+            }
             Err(e) => {
                 stop_all(&mut running, Duration::from_secs(2));
                 return Err(e).with_context(|| format!("starting {}", p.program.display()));
@@ -217,6 +343,11 @@ pub fn run(processes: &[Process], log_dir: &Path, timeout: Duration) -> Result<O
     });
     let deadline = Instant::now() + timeout;
     let main_status = loop {
+        if let Some(sig) = stop_requested() {
+            let e = interrupted(&mut running, sig);
+            let _ = reader.join();
+            return Err(e.into());
+        }
         if let Some(s) = running[main_idx]
             .child
             .try_wait()

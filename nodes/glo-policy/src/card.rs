@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use glo_model::observation::{Field, OBSERVATION_VERSION};
+use glo_model::observation::Field;
 use glo_model::Model;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -167,9 +167,25 @@ impl ModelCard {
                 supported: CARD_VERSION,
             });
         }
-        let card: ModelCard = serde_json::from_value(v).map_err(|e| parse_err(e.to_string()))?;
+        let mut card: ModelCard =
+            serde_json::from_value(v).map_err(|e| parse_err(e.to_string()))?;
+        card.pin_observation_version();
         card.check_consistency(path)?;
         Ok(card)
+    }
+
+    /// Cards written before `observation.version` existed were trained on the version-1
+    /// layout: their training scenario gets `observation.version = 1`, so that flying them
+    /// from their card's scenario rebuilds the layout they saw.
+    fn pin_observation_version(&mut self) {
+        if let Some(obs) = self
+            .scenario
+            .get_mut("observation")
+            .and_then(Value::as_object_mut)
+        {
+            obs.entry("version")
+                .or_insert_with(|| Value::from(self.observation.version));
+        }
     }
 
     /// A card describing a model's interface (what `export.py` writes, less the training
@@ -208,7 +224,7 @@ impl ModelCard {
             hidden: hidden as usize,
             parameter_sharing: false,
             observation: ObservationSection {
-                version: OBSERVATION_VERSION,
+                version: model.obs.version,
                 dim: d,
                 fields: model.obs.fields(),
             },
@@ -357,11 +373,11 @@ impl ModelCard {
             })
         };
         let o = &self.observation;
-        if o.version != OBSERVATION_VERSION {
+        if o.version != model.obs.version {
             differ(
                 "observation.version",
                 o.version.to_string(),
-                OBSERVATION_VERSION.to_string(),
+                model.obs.version.to_string(),
             );
         }
         if o.dim != model.obs.dim() {

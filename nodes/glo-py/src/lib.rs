@@ -85,6 +85,11 @@ impl PyScenario {
     fn obs_dim(&self) -> usize {
         self.model.obs.dim()
     }
+    /// The observation layout version of this scenario (`observation.version`).
+    #[getter]
+    fn obs_version(&self) -> u32 {
+        self.model.obs.version
+    }
     #[getter]
     fn state_dim(&self) -> usize {
         self.model.state.dim()
@@ -688,6 +693,22 @@ fn propulsion_power<'py>(
     Ok(map_array(py, &speed_mps, |s| propulsion::power(cfg, s)))
 }
 
+/// The `key=value` overrides of a named reward/observation preset (`paper`, `mission`).
+#[pyfunction]
+fn preset_overrides(name: &str) -> PyResult<Vec<String>> {
+    Ok(glo_model::config::preset(name)
+        .map_err(value_error)?
+        .iter()
+        .map(|k| k.to_string())
+        .collect())
+}
+
+/// The names of the reward/observation presets.
+#[pyfunction]
+fn preset_names() -> Vec<&'static str> {
+    glo_model::config::PRESETS.iter().map(|(n, _)| *n).collect()
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyScenario>()?;
@@ -699,6 +720,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(associate, m)?)?;
     m.add_function(wrap_pyfunction!(link_metrics, m)?)?;
     m.add_function(wrap_pyfunction!(propulsion_power, m)?)?;
+    m.add_function(wrap_pyfunction!(preset_overrides, m)?)?;
+    m.add_function(wrap_pyfunction!(preset_names, m)?)?;
     m.add(
         "OBSERVATION_VERSION",
         glo_model::observation::OBSERVATION_VERSION,

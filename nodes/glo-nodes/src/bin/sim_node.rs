@@ -1,5 +1,6 @@
 //! `sim_node`: the ground truth of a GLo mission (see `glo_nodes::sim`).
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
@@ -102,6 +103,11 @@ fn main() -> Result<()> {
     if let Some(p) = &cli.summary_out {
         std::fs::write(p, &json).with_context(|| format!("writing {}", p.display()))?;
     }
-    println!("{json}");
+    // Not println!, which panics when the reader is gone (glo killed): a closed stdout is an
+    // error of this run, reported on stderr.
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{json}")
+        .and_then(|()| out.flush())
+        .context("writing the mission summary to stdout (is its reader gone?)")?;
     Ok(())
 }

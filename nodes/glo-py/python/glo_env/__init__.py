@@ -10,7 +10,7 @@ equation of the paper.
   link metrics, propulsion power) on numpy arrays.
 """
 
-from ._core import OBSERVATION_VERSION, Scenario
+from ._core import OBSERVATION_VERSION, Scenario, preset_names, preset_overrides
 from .scenario import make_scenario
 from .vec_env import VecEnv
 from .pettingzoo_env import ParallelEnv
@@ -22,6 +22,8 @@ register_envs()
 __all__ = [
     "OBSERVATION_VERSION",
     "Scenario",
+    "preset_names",
+    "preset_overrides",
     "make_scenario",
     "VecEnv",
     "ParallelEnv",
