@@ -32,21 +32,18 @@ import numpy as np
 
 import glo_env
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from compare_policies import seeds  # noqa: E402  (one parser of seed ranges)
+
 ROOT = Path(__file__).resolve().parent.parent
 GLO = ROOT / "target" / "release" / "glo"
 
 
-def seeds(spec: str) -> list[int]:
-    out = []
-    for part in spec.split(","):
-        a, _, b = part.partition("-")
-        out.extend(range(int(a), int(b or a) + 1))
-    return out
-
-
-def reward_keys(preset: str) -> list[str]:
-    """The reward keys of a preset (its observation keys change no behaviour's score)."""
-    return [k for k in glo_env.preset_overrides(preset) if k.startswith("reward.")]
+def reward_keys(spec: str) -> list[str]:
+    """The reward keys of a preset (its observation keys change no behaviour's score); a spec
+    `NAME:KEY=VALUE:...` scores a variant of the preset with those reward keys changed."""
+    name, *extra = spec.split(":")
+    return [k for k in glo_env.preset_overrides(name) if k.startswith("reward.")] + extra
 
 
 def move_towards(pos, target, cs, tables, dt):
@@ -123,7 +120,8 @@ def glo_episode(policy: str, seed: int, sets: list[str]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", default="2001-2020", help="held-out layouts (scenario seeds), e.g. 2001-2020")
-    ap.add_argument("--presets", default="paper,mission", help="comma-separated reward presets to score under")
+    ap.add_argument("--presets", default="paper,mission",
+                    help="comma-separated reward presets to score under; NAME:KEY=VALUE:... scores a variant")
     ap.add_argument("--policy", action="append", default=[], help="a trained ONNX policy to rank too (repeatable)")
     ap.add_argument("--csv", help="write one row per behaviour, preset and seed here")
     a = ap.parse_args()

@@ -89,7 +89,7 @@ fn zeta_from_trace(
     let me = &uavs[u];
     let sf = me["sf"].as_u64().unwrap();
     let threshold_db = -7.5 - 2.5 * (sf as f64 - 7.0);
-    // Interferers: every associated ED of every UAV on the same SF (eq. 19, note 4).
+    // Interferers: every associated ED of every UAV on the same SF (eq. 19, reading 4).
     let pool: f64 = uavs
         .iter()
         .filter(|w| w["sf"].as_u64().unwrap() == sf)

@@ -1,4 +1,4 @@
-# Ground positions g_v of the end devices (note 13 of MODEL_NOTES), ED index order.
+# Ground positions g_v of the end devices (reading 13 of docs/READINGS.md), ED index order.
 # Frame `map` (ENU, REP-103), metres, z = 0. sim_node publishes it once on /eds
 # (reliable, transient local, so late joiners get it).
 std_msgs/Header header

@@ -1,4 +1,4 @@
-# The LoRa configuration a gateway commands for all of its EDs at step `step` (note 3):
+# The LoRa configuration a gateway commands for all of its EDs at step `step` (reading 3):
 # one spreading factor and one transmit power, from the scenario's action tables.
 # Published by gateway_node on /uavN/lora_config.
 std_msgs/Header header

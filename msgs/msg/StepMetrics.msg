@@ -4,7 +4,7 @@ std_msgs/Header header
 uint32 step
 # sum_u lambda_u zeta_u[t], bit/J (one term of eq. 22).
 float64 ee_sys_bit_per_j
-# Total decoded rate over total ED power, bit/J (note 15).
+# Total decoded rate over total ED power, bit/J (reading 15).
 float64 ee_global_bit_per_j
 # r[t] (eq. 29).
 float64 team_reward

@@ -2,7 +2,7 @@
 
     glo-train mappo [--uavs U] [--eds V] [--steps 2e6] [--seed S] [--set key=value ...] --out DIR
     glo-train export DIR/checkpoint.pt --out policies/NAME.onnx
-    glo-train plot DIR --out DIR/training.png
+    glo-train plot DIR [DIR ...] --out training.png
 
 Every hyperparameter of ``mappo.Config`` is a flag (``glo-train mappo --help``).
 """
@@ -54,8 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--name", help="policy name (default: the file stem)")
     e.add_argument("--command", dest="train_command", help="the training command line, recorded in the card")
 
-    pl = sub.add_parser("plot", help="plot a run's training curves to PNG")
-    pl.add_argument("run")
+    pl = sub.add_parser("plot", help="plot the training curves of one run, or of several on shared axes, to PNG")
+    pl.add_argument("run", nargs="+", help="run directories (progress.jsonl in each)")
     pl.add_argument("--out", required=True)
     args = ap.parse_args(argv)
 
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "plot":
         from .plot import plot_run
 
-        plot_run(args.run, args.out)
+        plot_run(args.run if len(args.run) > 1 else args.run[0], args.out)
         print(args.out)
         return 0
     return 2

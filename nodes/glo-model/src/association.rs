@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 /// Marks an ED that no UAV serves.
 pub const UNASSOCIATED: i32 = -1;
 
-/// The range test of Algorithm 1, line 5: ||q_u - g_v|| <= R_comm (3-D by default, note 9).
+/// The range test of Algorithm 1, line 5: ||q_u - g_v|| <= R_comm (3-D by default, reading 9).
 #[inline]
 pub fn in_range(
     cfg: &AssociationCfg,

@@ -28,7 +28,7 @@ pub fn elevation_deg(altitude_m: f64, horizontal_m: f64) -> f64 {
 }
 
 /// LoS probability P^LoS(phi) = 1 / (1 + vartheta exp(-lambda (phi - vartheta))) (eq. 8);
-/// `elevation_deg` is converted to the configured unit first (note 1: degrees).
+/// `elevation_deg` is converted to the configured unit first (reading 1: degrees).
 #[inline]
 pub fn los_probability(cfg: &ChannelCfg, elevation_deg: f64) -> f64 {
     let phi = match cfg.elevation_unit {

@@ -1,5 +1,5 @@
 //! The scenario configuration: every constant of the model, with the paper's values (Tables IV and
-//! V) as defaults and our readings of its open points (MODEL_NOTES) for the rest.
+//! V) as defaults and our readings of its open points (docs/READINGS.md) for the rest.
 //!
 //! A scenario is TOML. Loading merges, in order: the defaults, a file, and `--set key=value`
 //! overrides; unknown keys and out-of-range values are errors that name the key.
@@ -58,13 +58,13 @@ pub struct UavCfg {
     pub altitude_m: f64,
     /// Horizontal position of the charging station q_cs (at the UAVs' altitude).
     pub cs: [f64; 2],
-    /// Start positions q_u^init; empty: spread along the edges x = 0 and y = 0 (note 13).
+    /// Start positions q_u^init; empty: spread along the edges x = 0 and y = 0 (reading 13).
     pub start: Vec<[f64; 2]>,
     /// D_safe, the minimum separation in metres (eq. 6).
     pub d_safe_m: f64,
     /// S_max in m/s (eq. 3).
     pub s_max_mps: f64,
-    /// A UAV within this distance of the CS at t = T has arrived (Xi_u, note 12).
+    /// A UAV within this distance of the CS at t = T has arrived (Xi_u, reading 12).
     pub arrival_radius_m: f64,
 }
 
@@ -74,7 +74,7 @@ pub struct UavCfg {
 pub struct EdCfg {
     /// V, the number of EDs.
     pub count: usize,
-    /// Explicit ED positions; empty: uniform in the area from the scenario seed (note 13).
+    /// Explicit ED positions; empty: uniform in the area from the scenario seed (reading 13).
     pub positions: Vec<[f64; 2]>,
 }
 
@@ -130,9 +130,9 @@ pub struct ChannelCfg {
     pub los_lambda: f64,
     /// vartheta of eq. 8 (suburban).
     pub los_vartheta: f64,
-    /// Unit of phi in eq. 8 (note 1: degrees, as in Al-Hourani).
+    /// Unit of phi in eq. 8 (reading 1: degrees, as in Al-Hourani).
     pub elevation_unit: AngleUnit,
-    /// Distance used in the free-space term of eq. 10 (note 2: 3-D).
+    /// Distance used in the free-space term of eq. 10 (reading 2: 3-D).
     pub path_loss_distance: DistanceKind,
     /// eta_LoS in dB.
     pub eta_los_db: f64,
@@ -146,7 +146,7 @@ pub struct ChannelCfg {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Interference {
-    /// Every other associated ED in the network on the same SF (eq. 19 as written, note 4).
+    /// Every other associated ED in the network on the same SF (eq. 19 as written, reading 4).
     Network,
     /// Only EDs of the same UAV (orthogonal per-UAV channels).
     SameGateway,
@@ -166,11 +166,11 @@ pub struct LoraCfg {
     pub tp_dbm: Vec<f64>,
     /// Interference model of eq. 19.
     pub interference: Interference,
-    /// P_circuit per associated ED in watts (note 6: not given by the paper).
+    /// P_circuit per associated ED in watts (reading 6: not given by the paper).
     pub p_circuit_w: f64,
 }
 
-/// Rotary-wing propulsion power (eq. 24, Zeng, Xu, Zhang 2019, Table I; note 7).
+/// Rotary-wing propulsion power (eq. 24, Zeng, Xu, Zhang 2019, Table I; reading 7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PropulsionCfg {
@@ -192,7 +192,7 @@ pub struct PropulsionCfg {
     pub rotor_area_m2: f64,
     /// kappa, thrust-to-weight ratio.
     pub kappa: f64,
-    /// Keep the square root of Zeng's induced-power term (note 7), which eq. 24 drops.
+    /// Keep the square root of Zeng's induced-power term (reading 7), which eq. 24 drops.
     pub induced_sqrt: bool,
     /// P_max in W (the constraint below eq. 24); a speed needing more is clamped.
     pub p_max_w: f64,
@@ -210,7 +210,7 @@ pub enum AssociationScheme {
     Fixed,
 }
 
-/// Association (Algorithm 1, note 9).
+/// Association (Algorithm 1, reading 9).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AssociationCfg {
@@ -223,7 +223,7 @@ pub struct AssociationCfg {
     pub quota: usize,
 }
 
-/// The per-agent observation (eq. 25, note 10).
+/// The per-agent observation (eq. 25, reading 10).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObservationCfg {
@@ -258,7 +258,7 @@ pub struct ObservationCfg {
     pub ed_map_cell_m: f64,
 }
 
-/// The EE term of the reward and the headline objective (note 15).
+/// The EE term of the reward and the headline objective (reading 15).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EeObjective {
@@ -268,7 +268,7 @@ pub enum EeObjective {
     Global,
 }
 
-/// The omega_1 term of eq. 28 (note 12).
+/// The omega_1 term of eq. 28 (reading 12).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AssociationReward {
@@ -282,7 +282,7 @@ pub enum AssociationReward {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DistanceNorm {
-    /// Divided by the area diagonal (note 12).
+    /// Divided by the area diagonal (reading 12).
     Diagonal,
     /// In metres.
     Metres,

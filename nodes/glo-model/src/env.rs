@@ -49,7 +49,7 @@ pub struct Model {
     pub fixed_tp_idx: usize,
 }
 
-/// ED positions: the configured ones, else uniform in the area from the scenario seed (note 13).
+/// ED positions: the configured ones, else uniform in the area from the scenario seed (reading 13).
 pub fn place_eds(sc: &Scenario) -> Vec<Vector2<f64>> {
     if !sc.ed.positions.is_empty() {
         return sc
@@ -72,7 +72,7 @@ pub fn place_eds(sc: &Scenario) -> Vec<Vector2<f64>> {
 
 /// UAV start positions: the configured ones, else spread evenly along the L of the edges
 /// x = 0 and y = 0 (from (0, y_max) through the origin to (x_max, 0)), endpoints excluded
-/// (note 13).
+/// (reading 13).
 pub fn start_positions(sc: &Scenario) -> Vec<Vector2<f64>> {
     if !sc.uav.start.is_empty() {
         return sc
@@ -202,7 +202,7 @@ impl Model {
         }
     }
 
-    /// Whether a UAV at `pos` is within the arrival radius of the CS (Xi_u, note 12).
+    /// Whether a UAV at `pos` is within the arrival radius of the CS (Xi_u, reading 12).
     pub fn arrived(&self, pos: &Vector2<f64>) -> bool {
         (pos - self.mobility.cs).norm() <= self.scenario.uav.arrival_radius_m
     }
@@ -270,11 +270,11 @@ impl StepMetrics {
 /// Figures of a whole episode (the `glo episode --json` summary).
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EpisodeSummary {
-    /// Time average of sum_u lambda_u zeta_u[t], Mbit/J (note 6's headline).
+    /// Time average of sum_u lambda_u zeta_u[t], Mbit/J (reading 6's headline).
     pub ee_mbit_per_j: f64,
     /// EE_sys of eq. 22 as written (a sum over time), bit/J.
     pub ee_sys_sum_bit_per_j: f64,
-    /// Total decoded bits over total ED energy, Mbit/J (note 15).
+    /// Total decoded bits over total ED energy, Mbit/J (reading 15).
     pub ee_global_mbit_per_j: f64,
     /// Time average of the total transmit power of associated EDs, W.
     pub ed_tx_power_w: f64,

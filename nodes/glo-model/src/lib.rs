@@ -1,5 +1,5 @@
 //! The GLo-MAPPO system model (Sections III to V and Algorithm 1 of the paper, with the readings
-//! of MODEL_NOTES): a pure, deterministic library with no I/O.
+//! of docs/READINGS.md): a pure, deterministic library with no I/O.
 //!
 //! The sim node, the gateway's observation builder and the Python training environment all
 //! call this crate; nothing else implements an equation of the paper.

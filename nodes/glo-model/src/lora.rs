@@ -22,7 +22,7 @@ pub fn shannon_rate(bandwidth_hz: f64, sinr: f64) -> f64 {
     bandwidth_hz * (1.0 + sinr).log2()
 }
 
-/// Whether a link decodes: its SNR meets the SF's threshold (constraint 26g, Table III, note 5).
+/// Whether a link decodes: its SNR meets the SF's threshold (constraint 26g, Table III, reading 5).
 #[inline]
 pub fn decodes(snr: f64, threshold_linear: f64) -> bool {
     snr >= threshold_linear
@@ -104,9 +104,9 @@ impl LinkMetrics {
     }
 
     /// Computes every gateway's links for one step (eqs. 18-21): ED v, associated with
-    /// `assoc[v]` (negative: none), transmits at the TP and SF of its UAV (note 3); co-SF EDs
-    /// interfere as `params.interference` says (note 4); undecoded links carry no rate but
-    /// still spend power (note 5).
+    /// `assoc[v]` (negative: none), transmits at the TP and SF of its UAV (reading 3); co-SF EDs
+    /// interfere as `params.interference` says (reading 4); undecoded links carry no rate but
+    /// still spend power (reading 5).
     pub fn compute(
         &mut self,
         params: &LinkParams,

@@ -55,7 +55,7 @@ impl Mobility {
         }
     }
 
-    /// The fastest feasible speed index not above `speed` (P_max clamping, note 7).
+    /// The fastest feasible speed index not above `speed` (P_max clamping, reading 7).
     pub fn clamp_speed(&self, speed: usize) -> usize {
         (0..=speed).rev().find(|&i| self.feasible[i]).unwrap_or(0)
     }
@@ -66,7 +66,7 @@ impl Mobility {
     }
 }
 
-/// Heading theta_ref = atan2(y_cs - y, x_cs - x) - theta in radians (eq. 1 with atan2, note 8).
+/// Heading theta_ref = atan2(y_cs - y, x_cs - x) - theta in radians (eq. 1 with atan2, reading 8).
 pub fn heading(pos: &Vector2<f64>, cs: &Vector2<f64>, theta: f64) -> f64 {
     let d = cs - pos;
     d.y.atan2(d.x) - theta

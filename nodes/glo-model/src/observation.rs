@@ -1,5 +1,5 @@
 //! The per-agent observation o_u[t] (eq. 25, "observation space" of Sec. V) and the global state
-//! s[t] of the centralised critic, as fixed-size normalised vectors (note 10, note 11).
+//! s[t] of the centralised critic, as fixed-size normalised vectors (readings 10 and 11).
 //!
 //! The same builder serves the training environment and a deployed gateway: it takes only what
 //! UAV u can observe (its own pose and propulsion power, its associated EDs' positions and gains,
@@ -365,7 +365,7 @@ impl ObservationLayout {
     }
 }
 
-/// Layout of the global state s[t] (note 11).
+/// Layout of the global state s[t] (reading 11).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct StateLayout {
     pub n_uavs: usize,

@@ -3,7 +3,7 @@
 use crate::config::PropulsionCfg;
 
 /// Propulsion power P_prop(V) in W at forward speed `speed_mps` (eq. 24 with Zeng's square
-/// root on the induced term kept, note 7):
+/// root on the induced term kept, reading 7):
 /// P0 (1 + 3V^2/U_tip^2) + P_i kappa (sqrt(kappa^2 + V^4/(4 v0^4)) - V^2/(2 v0^2))^(1/2)
 /// + d0 rho s A V^3 / 2.
 pub fn power(cfg: &PropulsionCfg, speed_mps: f64) -> f64 {

@@ -1,14 +1,14 @@
 //! The model's equations checked against values worked out independently.
 //!
 //! Every expected number below was computed by hand with python3 (plain `math`) from the paper's
-//! equation as written plus the readings of MODEL_NOTES, never by calling this crate; the comment
-//! next to each literal gives the formula and the inputs so that a reader can redo it.
+//! equation as written plus the readings of docs/READINGS.md, never by calling this crate; the
+//! comment next to each literal gives the formula and the inputs so that a reader can redo it.
 //!
 //! Tolerance: f64 results are compared with a relative tolerance of 1e-9 (`REL`); f32
 //! observation features with an absolute tolerance of 1e-6 (`F32_ABS`). An expected value of
 //! exactly 0 must come out as exactly 0.
 //!
-//! Equation numbers follow MODEL_NOTES: eqs. 1-7 mobility, 8-10 channel, 18-22 link and EE,
+//! Equation numbers follow docs/READINGS.md: eqs. 1-7 mobility, 8-10 channel, 18-22 link and EE,
 //! 24 propulsion, 25 observation, 28-29 reward; Algorithm 1 association.
 
 use glo_model::action::{Action, ActionSpace};
@@ -80,7 +80,7 @@ fn eq9_elevation_angle_degrees() {
     close(channel::elevation_deg(150.0, 500.0), 16.69924423399362);
 }
 
-// eq. 8: P_LoS = 1 / (1 + vartheta exp(-lambda (phi - vartheta))), phi in degrees (note 1),
+// eq. 8: P_LoS = 1 / (1 + vartheta exp(-lambda (phi - vartheta))), phi in degrees (reading 1),
 // suburban lambda = 0.43, vartheta = 4.88.
 #[test]
 fn eq8_los_probability_degrees() {
@@ -114,7 +114,7 @@ fn eq8_los_probability_radians_option() {
 }
 
 // eq. 10: L = 20 log10(4 pi f d / c) + eta_LoS P_LoS + eta_NLoS (1 - P_LoS),
-// d = sqrt(h^2 + H^2) (note 2), f = 868e6, c = 299792458, eta_LoS = 0.1, eta_NLoS = 21, H = 150,
+// d = sqrt(h^2 + H^2) (reading 2), f = 868e6, c = 299792458, eta_LoS = 0.1, eta_NLoS = 21, H = 150,
 // phi = degrees(atan2(H, h)). Gain G = 10^(-L/10).
 #[test]
 fn eq10_path_loss_and_gain_3d() {
@@ -359,7 +359,7 @@ fn two_uav_case(interference: Interference, sf: [usize; 2]) -> LinkMetrics {
 const TWO_UAV_TX_W: [f64; 2] = [0.006324555320336759, 0.02517850823588335];
 const TWO_UAV_POWER_W: [f64; 2] = [0.0065245553203367584, 0.02537850823588335];
 
-// eq. 19 as written (interference = network, note 4): both UAVs on SF9, so every ED is
+// eq. 19 as written (interference = network, reading 4): both UAVs on SF9, so every ED is
 // interfered by the other three: SINR_v = rho_v / (sum_{v' != v} rho_v' + 1).
 #[test]
 fn eq19_two_uavs_same_sf_interfere_network() {
@@ -427,7 +427,7 @@ fn eq19_no_interference_option() {
     );
 }
 
-// Constraint 26g / note 5 with Table III: SF12 threshold -20 dB = 0.01, TP 2 dBm. The gain at
+// Constraint 26g / reading 5 with Table III: SF12 threshold -20 dB = 0.01, TP 2 dBm. The gain at
 // threshold is 0.01 * 1e-15 / 0.001584893192461114 = 6.30957344480193e-15.
 // ED0: G = 6.30e-15 -> rho = 0.009984827112505017 (just below: no rate, still spends power and,
 // as a transmitter on SF12, still interferes, eq. 19). ED1: G = 6.32e-15 ->
@@ -449,8 +449,8 @@ fn table3_threshold_just_below_and_above() {
     close_all(&m.zeta, &[528128.6139942715]);
 }
 
-// Note 5 and eq. 21: a UAV whose only link is below threshold has rate 0 and zeta 0 but spends
-// P_T + P_c = 0.001584893192461114 + 1e-4; a UAV with no ED has zeta 0 (note 6) and no power.
+// Reading 5 and eq. 21: a UAV whose only link is below threshold has rate 0 and zeta 0 but spends
+// P_T + P_c = 0.001584893192461114 + 1e-4; a UAV with no ED has zeta 0 (reading 6) and no power.
 #[test]
 fn eq21_undecoded_link_spends_power_and_idle_uav_has_zero_zeta() {
     let lp = default_link();
@@ -501,7 +501,7 @@ fn eq21_22_energy_functions() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Propulsion: eq. 24 (Zeng, Xu, Zhang 2019 with the square root kept, note 7).
+// Propulsion: eq. 24 (Zeng, Xu, Zhang 2019 with the square root kept, reading 7).
 // ---------------------------------------------------------------------------------------------
 
 // P(V) = P0 (1 + 3 V^2 / U_tip^2) + P_i k (sqrt(k^2 + V^4/(4 v0^4)) - V^2/(2 v0^2))^(1/2)
@@ -552,7 +552,7 @@ fn eq24_feasible_speeds_under_p_max() {
         ],
     );
     assert_eq!(mob.feasible, vec![true, true, true, true, true, false]);
-    // Clamping to the fastest feasible speed not above the request (note 7).
+    // Clamping to the fastest feasible speed not above the request (reading 7).
     assert_eq!(mob.clamp_speed(5), 4);
     assert_eq!(mob.clamp_speed(4), 4);
     assert_eq!(mob.clamp_speed(2), 2);
@@ -577,7 +577,7 @@ fn cone_directions_table() {
     close(mob.dt_s, 0.5);
 }
 
-// eq. 1 (atan2 reading, note 8) and eq. 2.
+// eq. 1 (with atan2, reading 8) and eq. 2.
 #[test]
 fn eq1_eq2_heading_and_position_update() {
     let cs = v2(900.0, 900.0);
@@ -671,7 +671,7 @@ fn assoc_cfg(quota: usize) -> AssociationCfg {
     }
 }
 
-// Algorithm 1 line 5, 3-D distance (note 9), R_comm = 500, H = 150:
+// Algorithm 1 line 5, 3-D distance (reading 9), R_comm = 500, H = 150:
 // h = 476 -> sqrt(476^2 + 150^2) = 499.0751 <= 500 (in); h = 477 -> 500.0290 > 500 (out);
 // with the horizontal option h = 477 <= 500 (in).
 #[test]
@@ -816,7 +816,7 @@ fn random_association_respects_range_and_quota() {
 // ---------------------------------------------------------------------------------------------
 
 // R_u = w1 hat a + w2 EE - w3 D_safe - w4 d_cs / diag - I[t = T] w5 (1 - Xi),
-// w = (10, 1e-5, 200, 2, 400), diag = sqrt(1000^2 + 1000^2) = 1414.213562373095 (note 12).
+// w = (10, 1e-5, 200, 2, 400), diag = sqrt(1000^2 + 1000^2) = 1414.213562373095 (reading 12).
 #[test]
 fn eq28_29_agent_and_team_reward() {
     let cfg = RewardCfg::default();
@@ -1002,7 +1002,7 @@ fn action_out_of_range_errors_name_the_component() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Observation (eq. 25, note 10) and global state (note 11).
+// Observation (eq. 25, reading 10) and global state (reading 11).
 // ---------------------------------------------------------------------------------------------
 
 // dim = 5 + 4 Lambda_max + 3 (U - 1) + 1 = 5 + 64 + 3 + 1 = 73 for U = 2, Lambda_max = 16.
@@ -1040,7 +1040,7 @@ fn eq25_observation_and_state_dims() {
     assert_eq!(covered, 73);
 }
 
-// One hand-built o_u (eq. 25, note 10) for the default scenario (area 1000 x 1000,
+// One hand-built o_u (eq. 25, reading 10) for the default scenario (area 1000 x 1000,
 // P_max = 300, CS (900, 900), gain (G_dB + 95) / 25, sensing radius 3, T = 400):
 // q = (250, 750) -> (2*250/1000 - 1, 2*750/1000 - 1) = (-0.5, 0.5); kappa = 168.49 / 300
 // = 0.5616333333333333; CS -> (0.8, 0.8);
@@ -1089,7 +1089,7 @@ fn eq25_observation_write_hand_case() {
     close_f32(out[2], 0.561_633_3);
 }
 
-// Noisy CSI (note 10): N(0, 0.03) is added to the present gain features only.
+// Noisy CSI (reading 10): N(0, 0.03) is added to the present gain features only.
 #[test]
 fn eq25_noisy_gains_touch_only_gain_features() {
     let sc = Scenario::default()
@@ -1219,7 +1219,7 @@ fn config_defaults_round_trip_through_toml() {
     let text = d.to_toml_string();
     let back = Scenario::from_toml_str(&text, "defaults").unwrap();
     assert_eq!(back, d);
-    // Defaults are the paper's values (Tables IV and V) and the notes' readings.
+    // Defaults are the paper's values (Tables IV and V) and the readings (docs/READINGS.md).
     assert_eq!(d.time.steps, 400);
     close(d.dt(), 0.5);
     assert_eq!(d.association.quota, 16);

@@ -209,6 +209,6 @@ fn an_association_from_elsewhere_is_checked_and_used() {
     assert_eq!(loads(&mine, 3), vec![0, 0, 5]);
     assert_eq!(
         s.links.zeta[0], 0.0,
-        "an idle gateway has zeta = 0 (note 6)"
+        "an idle gateway has zeta = 0 (reading 6)"
     );
 }

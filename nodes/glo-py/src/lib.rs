@@ -682,7 +682,7 @@ fn link_metrics<'py>(
     Ok(d)
 }
 
-/// Propulsion power in W at each speed in m/s (eq. 24, note 7).
+/// Propulsion power in W at each speed in m/s (eq. 24, reading 7).
 #[pyfunction]
 fn propulsion_power<'py>(
     py: Python<'py>,

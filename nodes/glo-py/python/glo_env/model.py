@@ -94,6 +94,6 @@ def link_metrics(gains, assoc, sf, tp_dbm, scenario=None):
 
 
 def propulsion_power(speed_mps, scenario=None):
-    """P_prop in W (eq. 24 with Zeng's square root, note 7) at speeds in m/s."""
+    """P_prop in W (eq. 24 with Zeng's square root, reading 7) at speeds in m/s."""
     s = np.asarray(speed_mps, dtype=np.float64)
     return _core.propulsion_power(_sc(scenario), np.ascontiguousarray(s.reshape(-1))).reshape(s.shape)
