@@ -136,7 +136,7 @@ fn a_card_that_does_not_fit_the_scenario_is_refused_with_the_fields_named() {
     let onnx = stand_in(&d, b"not onnx", |c| c.observation.version = 0);
     fails_with(
         glo().args(["episode", "--policy"]).arg(&onnx),
-        &["observation.version: card 0, scenario 1"],
+        &["observation.version: card 0, scenario 2"],
     );
 }
 
@@ -353,30 +353,43 @@ fn shipped_policies_fly_as_their_cards_recorded() {
     assert!(checked >= 5, "no shipped policy was checked");
 }
 
-/// A policy trained on the version-1 observation (its card predates `observation.version`)
-/// flies from its card's scenario, and is refused by name where the scenario builds version 2.
+/// A policy trained on the version-1 observation whose card predates `observation.version`
+/// flies from its card's scenario (pinned to version 1), and is refused by name where the
+/// scenario builds version 2: the defaults, `--preset mission`, or the key set by hand.
 #[test]
 fn a_version_1_policy_is_refused_where_the_scenario_builds_observation_version_2() {
     let onnx =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../policies/glo_mappo_u2_v50_paper.onnx");
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../policies/glo_mappo_u2_v50_rth.onnx");
+    let text = std::fs::read_to_string(glo_policy::card_path(&onnx)).unwrap();
+    let raw: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert!(
+        raw["scenario"]["observation"].get("version").is_none(),
+        "this card was written before observation.version existed"
+    );
     let card = ModelCard::read(&glo_policy::card_path(&onnx)).unwrap();
     assert_eq!(card.observation.version, 1);
-    assert!(
-        card.scenario["observation"].get("version").is_some(),
-        "the card's scenario is pinned to its observation version"
-    );
-    let ok = glo().args(["policy", "check"]).arg(&onnx).output().unwrap();
+    assert_eq!(card.scenario["observation"]["version"], 1, "pinned on read");
+    let ok = glo()
+        .args(["episode", "--policy"])
+        .arg(&onnx)
+        .args(["--seed", "1001", "--json"])
+        .output()
+        .unwrap();
     assert!(ok.status.success(), "{}", stderr(&ok));
     for flags in [
         vec!["--set", "observation.version=2"],
         vec!["--preset", "mission"],
     ] {
         fails_with(
-            glo().args(["policy", "check"]).arg(&onnx).args(&flags),
+            glo().args(["episode", "--policy"]).arg(&onnx).args(&flags),
             &[
                 "does not fit the scenario",
                 "observation.version: card 1, scenario 2",
             ],
         );
     }
+    fails_with(
+        glo().args(["policy", "check"]).arg(&onnx),
+        &["observation.version: card 1, scenario 2"],
+    );
 }

@@ -584,11 +584,11 @@ mod tests {
     #[test]
     fn the_card_must_agree_with_itself() {
         let mut v = serde_json::to_value(card()).unwrap();
-        v["onnx"]["inputs"]["obs"][1] = 74.into();
+        v["onnx"]["inputs"]["obs"][1] = 103.into();
         let e = parse(&v).unwrap_err();
         assert!(
             e.to_string()
-                .contains("onnx.inputs.obs is [\"batch\", 74], expected [batch, 73]"),
+                .contains("onnx.inputs.obs is [\"batch\", 103], expected [batch, 102]"),
             "{e}"
         );
         let mut v = serde_json::to_value(card()).unwrap();
@@ -647,7 +647,7 @@ mod tests {
         assert!(
             msg.contains("does not fit the scenario")
                 && msg.contains("n_agents: card 2, scenario U = 3")
-                && msg.contains("observation.dim: card 73, scenario 76"),
+                && msg.contains("observation.dim: card 102, scenario 105"),
             "{msg}"
         );
     }

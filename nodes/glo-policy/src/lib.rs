@@ -581,7 +581,7 @@ mod tests {
         let (d, h) = (p.obs_dim(), p.hidden());
         let e = p.run(&vec![0.0; d], &vec![0.0; h], &[0], 2).unwrap_err();
         assert!(
-            e.to_string().contains("obs: expected 146 values, got 73"),
+            e.to_string().contains("obs: expected 204 values, got 102"),
             "{e}"
         );
         let e = p.run(&vec![0.0; d], &vec![0.0; h], &[2], 1).unwrap_err();
