@@ -14,7 +14,8 @@ observation keys do not change what a behaviour does):
 - stay: every UAV flies to the middle of the area and hovers there to the end, never home;
 - each --policy: a trained ONNX policy, greedy (`glo episode --policy P.onnx`).
 
-The scripted behaviours use one SF per UAV (the UAV's index) and the lowest TP, so that only
+The scripted flights steer by the model's best one-step move (`Scenario.best_move`, the
+heuristic's steering); they use one SF per UAV (the UAV's index) and the lowest TP, so that only
 their flight differs from the heuristic's LoRa choice.
 """
 
@@ -23,9 +24,9 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -46,29 +47,12 @@ def reward_keys(spec: str) -> list[str]:
     return [k for k in glo_env.preset_overrides(name) if k.startswith("reward.")] + extra
 
 
-def move_towards(pos, target, cs, tables, dt):
-    """The (direction, speed) indices whose move ends closest to target (cone of eqs. 1-2)."""
-    best, best_d = (len(tables["direction_deg"]) // 2, 0), float(np.hypot(*(target - pos)))
-    base = math.atan2(cs[1] - pos[1], cs[0] - pos[0])
-    for d, th in enumerate(tables["direction_deg"]):
-        h = base - math.radians(th)
-        for s, v in enumerate(tables["speed_mps"]):
-            if s == 0 or v > 24.0:  # 30 m/s exceeds P_max; the model would clamp it to 24
-                continue
-            nxt = pos + v * dt * np.array([math.cos(h), math.sin(h)])
-            dist = float(np.hypot(*(target - nxt)))
-            if dist < best_d - 1e-9:
-                best, best_d = (d, s), dist
-    return best
-
-
 def scripted(kind: str, seed: int, sets: list[str]) -> dict:
     """One episode of a scripted behaviour on layout `seed`; returns the episode summary."""
     env = glo_env.VecEnv(1, seed=seed, sets=sets)
     sc = env.scenario
     tables = sc.action_tables
-    cs = np.array(tomlval(sc.toml, "cs"))
-    dt = sc.dt
+    cs = tomllib.loads(sc.toml)["uav"]["cs"]
     rng = np.random.default_rng(seed)
     env.reset()
     n_sf = len(tables["sf"])
@@ -82,10 +66,9 @@ def scripted(kind: str, seed: int, sets: list[str]) -> dict:
             if kind == "hover":
                 d, s = len(tables["direction_deg"]) // 2, 0
             elif kind == "crowd":
-                d, s = move_towards(pos[u], cs, cs, tables, dt)
+                d, s = sc.best_move(list(pos[u]), cs)
             elif kind == "stay":
-                mid = np.array([500.0 + 20.0 * u, 500.0 - 20.0 * u])
-                d, s = move_towards(pos[u], mid, cs, tables, dt)
+                d, s = sc.best_move(list(pos[u]), [500.0 + 20.0 * u, 500.0 - 20.0 * u])
             else:
                 raise ValueError(kind)
             acts.append([d, s, u % n_sf, 0])
@@ -99,12 +82,6 @@ def scripted(kind: str, seed: int, sets: list[str]) -> dict:
                 "arrived": int(info["final_arrived"][0]),
                 "collisions": int(info["final_collisions"][0]),
             }
-
-
-def tomlval(text: str, key: str):
-    import tomllib
-
-    return tomllib.loads(text)["uav"][key]
 
 
 def glo_episode(policy: str, seed: int, sets: list[str]) -> dict:

@@ -27,7 +27,8 @@ import json
 import os
 import subprocess
 import time
-from dataclasses import asdict, dataclass, field, fields
+import tomllib
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -89,11 +90,6 @@ class Config:
     checkpoint_every: int = _f(20, "updates between checkpoints")
     threads: int = _f(1, "torch threads: on 2 cores one thread is fastest for these small nets")
     progress: bool = _f(True, "show a progress bar")
-
-
-def config_help(name: str) -> str:
-    """The help line of a Config field."""
-    return next(f.metadata.get("help", "") for f in fields(Config) if f.name == name)
 
 
 class ValueNorm(nn.Module):
@@ -160,7 +156,7 @@ class Episodes:
     def __init__(self, cfg: Config):
         self.cfg, self.sets = cfg, scenario_sets(cfg)
         probe = glo_env.VecEnv(1, seed=cfg.seed, sets=self.sets)
-        if "return_to_home = true" in probe.scenario.toml:
+        if tomllib.loads(probe.scenario.toml)["mobility"]["return_to_home"]:
             raise ValueError("mobility.return_to_home is on: the failsafe replaces the sampled move, so it is refused in training")
         self.n, self.u, self.obs_dim, self.state_dim = cfg.num_envs, probe.n_agents, probe.obs_dim, probe.state_dim
         self.nvec = [int(x) for x in probe.action_nvec]

@@ -512,16 +512,27 @@ impl Env {
             EeObjective::WeightedSum => last.ee_sys,
             EeObjective::Global => last.ee_global,
         };
-        let power_scale = m.ed_power_scale_w;
+        let rw = &m.scenario.reward;
+        let margin = rw.slack_margin_steps;
         for u in 0..n {
-            let nearest_uav_m = (0..n)
-                .filter(|&w| w != u)
-                .map(|w| (self.pos[w] - self.pos[u]).norm())
-                .fold(f64::INFINITY, f64::min);
-            let slack = m.obs.time_slack_steps(&self.pos[u], self.t);
-            let margin = m.scenario.reward.slack_margin_steps;
-            let urgent = m.obs.time_slack_steps(&last.pos[u], last.t) < margin;
-            let urgent_progress = if urgent && m.obs.max_step_m > 0.0 {
+            // The extension terms cost a pass over the UAVs and two slacks: only when weighted.
+            let nearest_uav_m = if rw.w_separation != 0.0 {
+                (0..n)
+                    .filter(|&w| w != u)
+                    .map(|w| (self.pos[w] - self.pos[u]).norm())
+                    .fold(f64::INFINITY, f64::min)
+            } else {
+                f64::INFINITY
+            };
+            let slack_deficit_steps = if rw.w_slack != 0.0 {
+                (margin - m.obs.time_slack_steps(&self.pos[u], self.t)).max(0.0)
+            } else {
+                0.0
+            };
+            let urgent = rw.w_progress != 0.0
+                && m.obs.max_step_m > 0.0
+                && m.obs.time_slack_steps(&last.pos[u], last.t) < margin;
+            let urgent_progress = if urgent {
                 let before = (last.pos[u] - m.mobility.cs).norm();
                 ((before - last.d_cs_m[u]) / m.obs.max_step_m).clamp(0.0, 1.0)
             } else {
@@ -537,8 +548,8 @@ impl Env {
                     d_cs_m: last.d_cs_m[u],
                     last_step: last.done,
                     arrived: last.arrived[u],
-                    ed_power_frac: last.links.ed_tx_power_w[u] / power_scale,
-                    slack_deficit_steps: (margin - slack).max(0.0),
+                    ed_power_frac: last.links.ed_tx_power_w[u] / m.ed_power_scale_w,
+                    slack_deficit_steps,
                     nearest_uav_m,
                     urgent_progress,
                 },

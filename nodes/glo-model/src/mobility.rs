@@ -82,6 +82,19 @@ pub fn clip_to_area(p: Vector2<f64>, area: [f64; 2]) -> Vector2<f64> {
     Vector2::new(p.x.clamp(0.0, area[0]), p.y.clamp(0.0, area[1]))
 }
 
+/// Steps of `step_m` metres needed to cover `distance_m` (ceil; 0 for no distance, infinite
+/// when the step is not positive): the flight time behind the return-to-home failsafe and the
+/// time slack.
+pub fn steps_to_cover(distance_m: f64, step_m: f64) -> f64 {
+    if distance_m <= 0.0 {
+        0.0
+    } else if step_m <= 0.0 {
+        f64::INFINITY
+    } else {
+        (distance_m / step_m).ceil()
+    }
+}
+
 /// Horizontal distance d_{u,u'} between two UAVs (eq. 7).
 pub fn uav_distance(a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
     (a - b).norm()
@@ -170,11 +183,15 @@ impl Mobility {
 
     /// Steps needed to fly from `pos` to `target` at the fastest feasible speed.
     pub fn steps_to(&self, pos: &Vector2<f64>, target: &Vector2<f64>) -> usize {
-        let step = self.max_feasible_speed_mps() * self.dt_s;
-        if step <= 0.0 {
-            return usize::MAX;
+        let steps = steps_to_cover(
+            (pos - target).norm(),
+            self.max_feasible_speed_mps() * self.dt_s,
+        );
+        if steps.is_finite() {
+            steps as usize
+        } else {
+            usize::MAX
         }
-        ((pos - target).norm() / step).ceil() as usize
     }
 
     /// End points around the CS within the arrival radius, one per UAV: each ends on the side

@@ -136,13 +136,8 @@ impl ObservationLayout {
     /// reach the arrival radius of the CS at the fastest feasible speed (reading 17).
     pub fn time_slack_steps(&self, pos: &Vector2<f64>, t: usize) -> f64 {
         let d = (pos - Vector2::new(self.cs[0], self.cs[1])).norm();
-        let need = if self.max_step_m > 0.0 {
-            ((d - self.arrival_radius_m).max(0.0) / self.max_step_m).ceil()
-        } else if d <= self.arrival_radius_m {
-            0.0
-        } else {
-            self.steps as f64
-        };
+        let need = crate::mobility::steps_to_cover(d - self.arrival_radius_m, self.max_step_m)
+            .min(self.steps as f64);
         self.steps as f64 - t as f64 - need
     }
 

@@ -85,6 +85,14 @@ impl PyScenario {
     fn obs_dim(&self) -> usize {
         self.model.obs.dim()
     }
+    /// The (direction, speed) indices of the move from `pos` that ends closest to `target`
+    /// (the model's `Mobility::best_move`: eqs. 1-2, the P_max clamp, the area clip).
+    fn best_move(&self, pos: [f64; 2], target: [f64; 2]) -> (usize, usize) {
+        self.model.mobility.best_move(
+            &Vector2::new(pos[0], pos[1]),
+            &Vector2::new(target[0], target[1]),
+        )
+    }
     /// The observation layout version of this scenario (`observation.version`).
     #[getter]
     fn obs_version(&self) -> u32 {
