@@ -2,12 +2,12 @@
 
     ros2 launch launch_scripts/glo.launch.py uavs:=2 policy:=policies/glo_mappo_u2_v50.onnx
 
-It starts the processes listed in ``launch_scripts/suite.toml`` (the same list ``glo mission``
-starts): ``sim_node``, ``association_node`` and one ``gateway_node`` per UAV, all reading one
-suite config file that this launch file writes from its arguments. Topics are namespaced under
-``namespace`` (``/uavN/pose``, ``/gains``, ...), the DDS domain is ``ROS_DOMAIN_ID`` (or the
-``domain_id`` argument) and ``/clock`` carries sim time, so other nodes can run with
-``use_sim_time:=true``.
+It starts the processes listed in ``nodes/glo-cli/suite.toml`` (the list ``glo mission`` has built
+in, read here when the launch file runs): ``sim_node``, ``association_node`` and one
+``gateway_node`` per UAV, all reading one suite config file that this launch file writes from its
+arguments. Topics are namespaced under ``namespace`` (``/uavN/pose``, ``/gains``, ...), the DDS
+domain is ``ROS_DOMAIN_ID`` (or the ``domain_id`` argument) and ``/clock`` carries sim time, so
+other nodes can run with ``use_sim_time:=true``.
 
 Arguments (``ros2 launch ... --show-args``):
   uavs              number of UAVs U, one gateway node each (default 2)
@@ -30,7 +30,8 @@ from launch.substitutions import LaunchConfiguration
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-SUITE = os.path.join(HERE, "suite.toml")
+# The suite description lives with its Rust launcher, which embeds it (nodes/glo-cli).
+SUITE = os.path.join(ROOT, "nodes", "glo-cli", "suite.toml")
 
 ARGUMENTS = [
     ("uavs", "2", "number of UAVs U: one gateway node each"),

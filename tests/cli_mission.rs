@@ -2,7 +2,8 @@
 //! separate processes talking DDS over loopback) flies the same mission as `glo episode`, and
 //! refuses or reports what goes wrong.
 //!
-//! The node binaries must sit beside `glo` (`cargo test --workspace --all-targets` builds them).
+//! The node binaries must sit beside `glo` (`cargo test --workspace --all-targets` builds them),
+//! except for the test of `glo` alone, which copies `glo` to a folder of its own.
 //! Each test uses its own DDS domain so that tests running in parallel do not meet.
 
 use std::path::{Path, PathBuf};
@@ -131,6 +132,107 @@ fn the_shipped_onnx_policy_over_dds_equals_the_episode() {
         );
         assert_eq!(s["policy"], "glo_mappo_u2_v50");
     }
+}
+
+/// Whether `pid` is a live process (a zombie, dead but not yet reaped, counts as gone).
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+        stat.rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .is_some_and(|state| state != "Z" && state != "X")
+    })
+}
+
+#[test]
+fn glo_alone_flies_the_shipped_mission_with_its_nodes_inside_glo() {
+    // `cargo run --release -- mission` builds only glo: with no node binary beside it, glo
+    // runs each node itself (`glo node sim ...`), still one process per node.
+    let tmp = tempfile::tempdir().unwrap();
+    let glo_alone = tmp.path().join("glo");
+    std::fs::copy(env!("CARGO_BIN_EXE_glo"), &glo_alone).unwrap();
+    let run_dir = tmp.path().join("run");
+    let out = Command::new(&glo_alone)
+        .env("RUST_BACKTRACE", "0")
+        .env_remove("ROS_DOMAIN_ID")
+        .current_dir(root())
+        .args(["mission", "--json", "--domain-id", "110", "--seed", "7"])
+        .arg("--log-dir")
+        .arg(&run_dir)
+        .output()
+        .expect("glo runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Every process of the run is gone, whatever the verdict.
+    let pids: Vec<(String, u32)> = std::fs::read_to_string(run_dir.join("pids"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| {
+            let (name, pid) = l.split_once(' ')?;
+            Some((name.to_string(), pid.parse().ok()?))
+        })
+        .collect();
+    let left: Vec<_> = pids.iter().filter(|(_, p)| alive(*p)).collect();
+    assert!(left.is_empty(), "still running after glo exited: {left:?}");
+    assert!(
+        out.status.success(),
+        "failed ({:?}):\n{stderr}",
+        out.status.code()
+    );
+    let names: Vec<&str> = pids.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["sim", "association", "gateway_0", "gateway_1"]);
+    for node in ["sim", "association", "gateway"] {
+        assert!(
+            stderr.contains(&format!("running it inside glo (glo node {node})")),
+            "{node}: {stderr}"
+        );
+    }
+    let mission: Value = serde_json::from_slice(&out.stdout).expect("one JSON object on stdout");
+    // The same mission as `glo episode` with the shipped policy.
+    let episode = run_json(glo().current_dir(root()).args([
+        "episode",
+        "--json",
+        "--policy",
+        "policies/glo_mappo_u2_v50.onnx",
+        "--seed",
+        "7",
+    ]));
+    assert_same(&mission, &episode, 1e-9, "summary");
+    assert_eq!(mission["policy"], "glo_mappo_u2_v50");
+    assert_eq!(mission["steps"], 400);
+    // The node logs are those of the nodes (the sim's summary went to glo, not to its log).
+    assert!(run_dir.join("sim.log").is_file() && run_dir.join("gateway_1.log").is_file());
+}
+
+#[test]
+fn glo_node_is_the_node_binary() {
+    // The same help, the same usage error and exit code, in and out of glo.
+    for (node, binary) in [
+        ("sim", "sim_node"),
+        ("association", "association_node"),
+        ("gateway", "gateway_node"),
+    ] {
+        for args in [&["--help"][..], &["--version"], &["--bogus"]] {
+            let a = glo().arg("node").arg(node).args(args).output().unwrap();
+            let b = Command::new(bin(binary)).args(args).output().unwrap();
+            assert_eq!(a.status.code(), b.status.code(), "{node} {args:?}");
+            assert_eq!(a.stdout, b.stdout, "{node} {args:?}");
+            assert_eq!(a.stderr, b.stderr, "{node} {args:?}");
+        }
+    }
+    // An error of the node's own: exit 1, `Error: ...` on stderr, as the binary.
+    let a = glo()
+        .args(["node", "gateway", "--uav", "2", "--domain-id", "111"])
+        .output()
+        .unwrap();
+    assert_eq!(a.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&a.stderr);
+    assert!(err.contains("Error: --uav 2 is out of range"), "{err}");
+    // Hidden from glo's help.
+    let help = glo().arg("--help").output().unwrap();
+    let help = String::from_utf8_lossy(&help.stdout);
+    assert!(
+        !help.lines().any(|l| l.trim_start().starts_with("node ")),
+        "{help}"
+    );
 }
 
 #[test]

@@ -91,6 +91,28 @@ def test_vec_env_and_parallel_env_give_the_same_episodes(rng):
         po, _ = p.reset()  # the next episode: VecEnv auto-reset to it already
 
 
+def test_batch_and_single_env_report_every_episode_metric_alike(rng):
+    """Both bindings build their `final_*` entries from glo-model's one list, EPISODE_METRICS:
+    same keys, same values for the same actions, and the same episode count."""
+    keys = [key for _name, key, _doc in glo_env.EPISODE_METRICS]
+    assert [name for name, *_ in glo_env.EPISODE_METRICS][:2] == ["ee_mbit_per_j", "ee_global_mbit_per_j"]
+    assert "final_ed_tx_power_w" in keys and len(set(keys)) == len(keys)
+    v = glo_env.VecEnv(1, seed=41, **SHORT)
+    single = glo_env._core.Env(v.scenario, 0)
+    v.reset(), single.reset()
+    for episode in range(2):
+        for t in range(20):
+            m = v.sample_actions(rng)
+            _, _, _, vd, vinfo = v.step(m)
+            _, _, _, sd, sinfo = single.step(np.ascontiguousarray(m[0].reshape(-1), dtype=np.int64))
+            assert bool(vd[0]) == sd == (t == 19)
+        assert set(keys) | {glo_env.EPISODES_DONE} <= set(sinfo)
+        for k in keys:
+            assert sinfo[k] == vinfo[k][0], k
+        assert sinfo[glo_env.EPISODES_DONE] == vinfo[glo_env.EPISODES_DONE][0] == episode + 1
+        single.reset()
+
+
 def test_gym_registration_in_epymarl_form(rng):
     env = gym.make("glo_env:glo/UavLora-v0", time__steps=5)
     u = env.unwrapped.n_agents

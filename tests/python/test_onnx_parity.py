@@ -2,7 +2,13 @@
 Python, and `glo policy run` with the ONNX Runtime (`ort`) and tract backends, at batch sizes 1
 and 7, on 1,000 real observations and hidden states; `glo episode --policy X.onnx` refuses a card
 that does not fit the scenario or a changed ONNX file, and flies the same mission on both
-backends."""
+backends.
+
+Model card version 2 (what `glo_train.export` writes): the GRU MAPPO actor's card is accepted by
+`glo policy check`; a flat-head Q network over the 3,060 joint actions and a feed-forward actor
+(`policy_nets.py`) run as in PyTorch, and `glo episode` flies, on both backends, exactly the
+actions that Python decodes from onnxruntime on the same observations; a card that does not
+match its ONNX file (state, heads, head sizes) is refused by name."""
 
 from __future__ import annotations
 
@@ -20,7 +26,10 @@ ort = pytest.importorskip("onnxruntime")
 
 import glo_env  # noqa: E402
 from glo_train.actor import Actors  # noqa: E402
-from glo_train.export import export_onnx, model_card, torch_reference, write_card  # noqa: E402
+from glo_train.export import export_onnx, greedy_actions, load_card, model_card, torch_reference, write_card  # noqa: E402
+from glo_train.export import FACTORISED_ARGMAX, FLAT_ARGMAX, policy_card  # noqa: E402
+
+import policy_nets  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 GLO = ROOT / "target" / "release" / "glo"
@@ -225,3 +234,162 @@ def test_an_episode_flies_the_same_on_both_backends(glo, policy):
     assert runs["ort"]["policy"] == "parity"
     assert runs["ort"]["steps"] == 400
     assert runs["ort"] == runs["tract"]
+
+
+# --- model card version 2: the GRU actor's card, a flat Q network, a feed-forward actor ---------
+
+
+def test_the_gru_actor_is_exported_with_a_version_2_card_that_glo_accepts(glo, policy):
+    onnx, _ = policy
+    card = load_card(onnx.with_suffix(".json"))
+    assert card["format_version"] == 2 and "hidden" not in card
+    assert card["heads"] == [{"name": k, "n": n} for k, n in zip(HEADS[:4], [17, 6, 6, 5])]
+    assert card["decoding"] == FACTORISED_ARGMAX and card["recurrent"] == {"hidden": 128}
+    v = json.loads(run_glo(glo, "policy", "check", onnx).stdout)
+    assert v["format_version"] == 2 and v["decoding"] == "factorised_argmax"
+    assert v["recurrent"] == {"hidden": 128} and v["heads"] == card["heads"]
+
+
+@pytest.fixture(scope="session", params=["flat_q", "feedforward"])
+def v2_policy(request, tmp_path_factory):
+    """A randomly initialised flat Q network or feed-forward actor, exported with its card."""
+    kind = request.param
+    onnx = tmp_path_factory.mktemp(kind) / f"{kind}.onnx"
+    module = policy_nets.export(kind, glo_env.make_scenario(), onnx, seed=3)
+    return kind, onnx, module, load_card(onnx.with_suffix(".json"))
+
+
+def v2_reference(module, obs, agent):
+    with torch.no_grad():
+        out = module(torch.from_numpy(obs), torch.from_numpy(agent))
+    return [out.numpy()] if isinstance(out, torch.Tensor) else [o.numpy() for o in out]
+
+
+def test_a_version_2_card_declares_heads_decoding_and_no_state(glo, v2_policy):
+    kind, onnx, _, card = v2_policy
+    assert card["format_version"] == 2 and card["recurrent"] is None
+    if kind == "flat_q":
+        assert card["heads"] == [{"name": "q", "n": 3060}] and card["decoding"] == FLAT_ARGMAX
+    else:
+        assert [h["n"] for h in card["heads"]] == [17, 6, 6, 5] and card["decoding"] == FACTORISED_ARGMAX
+    assert set(card["onnx"]["inputs"]) == {"obs", "agent"} and "h_next" not in card["onnx"]["outputs"]
+    v = json.loads(run_glo(glo, "policy", "check", onnx).stdout)
+    assert v["ok"] and v["heads"] == card["heads"] and v["decoding"] == card["decoding"]
+    assert v["recurrent"] is None and v["hidden"] is None
+
+
+@pytest.mark.parametrize("batch", [1, 7])
+@pytest.mark.parametrize("backend", ["ort", "tract"])
+def test_a_flat_q_or_feed_forward_policy_runs_as_in_pytorch(glo, v2_policy, rows, tmp_path, backend, batch):
+    kind, onnx, module, card = v2_policy
+    o, _, a = rows
+    ref = v2_reference(module, o, a)
+    names = [h["name"] for h in card["heads"]]
+    sess = ort.InferenceSession(str(onnx), providers=["CPUExecutionProvider"])
+    got_py = sess.run(names, {"obs": o, "agent": a})
+    inputs = tmp_path / "rows.json"
+    inputs.write_text(json.dumps({"obs": o.tolist(), "agent": a.tolist()}))
+    out = json.loads(run_glo(glo, "policy", "run", onnx, "--inputs", inputs, "--backend", backend, "--batch", batch).stdout)
+    assert out["decoding"] == card["decoding"] and "h_next" not in out
+    for name, g, p, r in zip(names, [out[k] for k in names], got_py, ref):
+        for who, x in [(f"glo {backend}", g), ("onnxruntime-python", p)]:
+            x = np.asarray(x, np.float32)
+            assert x.shape == r.shape, (who, name, x.shape, r.shape)
+            diff = float(np.abs(x - r).max())
+            MEASURED[f"{kind} {who} b={batch} {name}"] = diff
+            assert diff <= TOL, f"{kind} {who}: {name} differs from PyTorch by {diff:.3e}"
+    want = greedy_actions(ref, card["decoding"], card["actions"]["nvec"])
+    np.testing.assert_array_equal(np.asarray(out["greedy"]), want)
+    assert len({tuple(x) for x in want}) > 10, "the rows ask for many different actions"
+
+
+def fly_in_python(onnx, card, scenario):
+    """The episode `glo episode` flies (scenario, environment 0, episode 0), stepped in Python:
+    each step's observations through onnxruntime, the action decoded in Python. Returns per step
+    the positions at its start and the actions [U, 4]."""
+    sess = ort.InferenceSession(str(onnx), providers=["CPUExecutionProvider"])
+    names = [h["name"] for h in card["heads"]]
+    env = glo_env._core.Env(scenario, 0)
+    obs, _ = env.reset(0)
+    agent = np.arange(scenario.n_agents, dtype=np.int64)
+    steps, done = [], False
+    while not done:
+        out = sess.run(names, {"obs": np.asarray(obs, np.float32), "agent": agent})
+        actions = greedy_actions(out, card["decoding"], card["actions"]["nvec"])
+        steps.append((np.asarray(env.positions), actions))
+        obs, _, _, done, _ = env.step(actions.reshape(-1).astype(np.int64))
+    return steps
+
+
+@pytest.mark.parametrize("backend", ["ort", "tract"])
+def test_an_episode_flies_the_actions_python_decodes_from_onnxruntime(glo, v2_policy, tmp_path, backend):
+    kind, onnx, _, card = v2_policy
+    sc = glo_env.make_scenario()
+    trace = tmp_path / "trace.jsonl"
+    run_glo(glo, "episode", "--policy", onnx, "--onnx-backend", backend, "--trace", trace, "--json")
+    lines = [json.loads(x) for x in trace.read_text().splitlines()]
+    header, flown = lines[0], lines[1:]
+    assert header["scenario"]["seed"] == sc.seed
+    expected = fly_in_python(onnx, card, sc)
+    assert len(flown) == len(expected) == 400
+    tables = sc.action_tables
+    for step, (pos, actions) in zip(flown, expected):
+        for u, uav in enumerate(step["uav"]):
+            where = f"{kind} {backend} t={step['t']} UAV {u}"
+            # Where it is reflects every earlier direction and speed; SF and TP are this step's.
+            assert (uav["x"], uav["y"]) == tuple(pos[u]), where
+            assert uav["sf"] == tables["sf"][actions[u, 2]], where
+            assert uav["tp_dbm"] == tables["tp_dbm"][actions[u, 3]], where
+    flat = {tuple(a) for _, acts in expected for a in acts}
+    assert len(flat) > 5, f"{kind}: the policy flies {len(flat)} distinct actions; the check would be weak"
+    moved = {tuple(p[0]) for p, _ in expected}
+    assert len(moved) > 20, f"{kind}: UAV 0 visits {len(moved)} positions"
+
+
+def mismatched(onnx, card, tmp_path, edit):
+    """A copy of `onnx` with `card` edited by `edit` (left self-consistent) beside it."""
+    dst = tmp_path / onnx.name
+    shutil.copy(onnx, dst)
+    card = json.loads(json.dumps(card))
+    edit(card)
+    write_card(card, dst.with_suffix(".json"))
+    return dst
+
+
+def add_state(card):
+    card["recurrent"] = {"hidden": 128}
+    card["onnx"]["inputs"]["h"] = ["batch", 128]
+    card["onnx"]["outputs"]["h_next"] = ["batch", 128]
+
+
+def as_factorised(card):
+    card["heads"] = [{"name": k, "n": n} for k, n in zip(HEADS[:4], [17, 6, 6, 5])]
+    card["decoding"] = FACTORISED_ARGMAX
+    card["onnx"]["outputs"] = {h["name"]: ["batch", h["n"]] for h in card["heads"]}
+
+
+@pytest.mark.parametrize("backend", ["ort", "tract"])
+def test_a_card_that_does_not_match_its_onnx_file_is_refused_by_name(glo, v2_policy, tmp_path, backend):
+    kind, onnx, _, card = v2_policy
+    cases = [(add_state, ['inputs are ["obs", "agent"], expected ["obs", "h", "agent"]'])]
+    if kind == "flat_q":
+        cases.append((as_factorised, ['outputs are ["q"], expected ["direction", "speed", "sf", "tp"]']))
+    for edit, needles in cases:
+        path = mismatched(onnx, card, tmp_path, edit)
+        for cmd in (["policy", "check", path, "--onnx-backend", backend],
+                    ["episode", "--policy", path, "--onnx-backend", backend]):
+            r = run_glo(glo, *cmd, check=False)
+            assert r.returncode == 1 and r.stdout == "", r.stderr
+            for n in [f"backend {backend}", "does not have the card's interface", *needles]:
+                assert n in r.stderr, (cmd, r.stderr)
+    if kind == "feedforward":
+        # A card for four TPs beside a file with five TP logits: the head's size is named.
+        sets = ["lora.tp_dbm=[2, 5, 8, 11]"]
+        sc = glo_env.make_scenario(sets=sets)
+        dst = tmp_path / "tp4.onnx"
+        shutil.copy(onnx, dst)
+        write_card(policy_card("tp4", dst, sc, heads=list(zip(HEADS[:4], sc.action_nvec)),
+                               decoding=FACTORISED_ARGMAX, hidden=None), dst.with_suffix(".json"))
+        r = run_glo(glo, "policy", "check", dst, "--set", sets[0], "--onnx-backend", backend, check=False)
+        assert r.returncode == 1 and "output tp is" in r.stderr, r.stderr
+        assert ("expected Float32 [-1, 4]" if backend == "ort" else "expected f32 [B, 4]") in r.stderr, r.stderr

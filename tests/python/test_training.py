@@ -15,7 +15,7 @@ torch = pytest.importorskip("torch")
 
 from glo_train.cli import main as glo_train  # noqa: E402
 from glo_train.export import load_card, sha256  # noqa: E402
-from glo_train.mappo import Config, train  # noqa: E402
+from glo_train.mappo import Config, load_policy, train  # noqa: E402
 
 # 200 m x 200 m, CS in the corner, 20 steps of 0.5 s: the UAVs can reach the CS within the episode.
 TINY = [
@@ -84,7 +84,7 @@ def test_export_writes_onnx_and_a_model_card(run, tmp_path):
     assert glo_train(["export", str(out / "checkpoint.pt"), "--out", str(onnx_path)]) == 0
     card = load_card(tmp_path / "tiny.json")
     assert card["onnx"]["sha256"] == sha256(onnx_path)
-    assert card["n_agents"] == 2 and card["hidden"] == 128
+    assert card["n_agents"] == 2 and card["recurrent"] == {"hidden": 128}  # card version 2
     assert card["actions"]["nvec"] == [17, 6, 6, 5]
     assert card["actions"]["sf"] == [7, 8, 9, 10, 11, 12]
     # the paper preset's observation: eq. 25 plus the mission clock, layout version 1
@@ -93,7 +93,52 @@ def test_export_writes_onnx_and_a_model_card(run, tmp_path):
     assert card["scenario"]["area"]["x_max_m"] == 200.0 and card["scenario"]["ed"]["count"] == 10
     assert card["training"]["seed"] == 7 and card["training"]["env_steps"] == 8000
     assert set(card["evaluation"]["per_seed"]) == {"1001", "1002"}
-    assert card["evaluation"]["onnxruntime_max_abs_diff"] <= 1e-5
+    # Not the exporter's own one-step check on random inputs (it refuses above 1e-5): the file
+    # flies whole episodes on a layout it never saw as the PyTorch actors do.
+    check_onnx_flies_like_the_actors(onnx_path, load_policy(out / "checkpoint.pt")[0], card)
+
+
+# Logits of order 0.01-10 in float32: a faithful export differs by rounding (~1e-6 after 20 GRU
+# steps); a wrong gate, weight or agent routing differs by orders of magnitude more.
+LOGIT_RTOL, LOGIT_ATOL = 1e-4, 1e-4
+
+
+def check_onnx_flies_like_the_actors(onnx_path, actors, card, seed=4242, num_envs=3):
+    """Flies `num_envs` whole episodes of scenario seed `seed` (not a training or evaluation
+    layout) with the PyTorch actors' greedy actions, feeding the same observations to the ONNX
+    file through onnxruntime with its own recurrent state: every step's logits agree within
+    LOGIT_RTOL/ATOL and the greedy actions are the same (up to near-ties). The same file asked
+    with the UAVs swapped must disagree, so the comparison can tell actors apart."""
+    ort = pytest.importorskip("onnxruntime")
+    import glo_env
+
+    sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    sets = ["uav.count=2", "ed.count=10", *glo_env.preset_overrides("paper"), *TINY]
+    envs = glo_env.VecEnv(num_envs, seed=seed, sets=sets)
+    assert envs.obs_dim == card["observation"]["dim"]
+    E, U, D, H = num_envs, envs.n_agents, envs.obs_dim, actors.hidden
+    agent = np.tile(np.arange(U, dtype=np.int64), E)
+    obs, _ = envs.reset()
+    h_torch = torch.zeros(E, U, H)
+    h_onnx = np.zeros((E * U, H), dtype=np.float32)
+    swapped_differs = False
+    for t in range(envs.episode_length):
+        with torch.no_grad():
+            logits, h_torch = actors(torch.from_numpy(obs).unsqueeze(0), h_torch)
+        ref = [l.squeeze(0).reshape(E * U, -1).numpy() for l in logits]
+        flat_obs, h_in = obs.reshape(E * U, D), h_onnx
+        *got, h_onnx = sess.run(None, {"obs": flat_obs, "h": h_in, "agent": agent})
+        for k, (r, g) in enumerate(zip(ref, got)):
+            np.testing.assert_allclose(g, r, rtol=LOGIT_RTOL, atol=LOGIT_ATOL, err_msg=f"step {t}, head {k}")
+            top2 = np.sort(r, axis=1)[:, -2:]
+            clear = top2[:, 1] - top2[:, 0] > 2 * (LOGIT_ATOL + LOGIT_RTOL * np.abs(top2[:, 1]))
+            assert (g.argmax(1) == r.argmax(1))[clear].all(), (t, k)
+        other = sess.run(None, {"obs": flat_obs, "h": h_in, "agent": agent[::-1].copy()})[:-1]
+        swapped_differs |= any(not np.allclose(o, r, rtol=LOGIT_RTOL, atol=LOGIT_ATOL) for o, r in zip(other, ref))
+        a = torch.stack([l.squeeze(0).argmax(-1) for l in logits], -1).numpy()
+        obs, _, _, done, _ = envs.step(a)
+    assert done.all(), "an episode did not end at T"
+    assert swapped_differs, "the file answers the same whichever UAV asks: the check could not tell"
 
 
 def test_the_mission_preset_teaches_the_uavs_to_reach_the_cs(tmp_path):

@@ -887,7 +887,7 @@ mod tests {
     use glo_msgs::builtin_interfaces::Time;
     use glo_msgs::glo_msgs::LoraConfig;
     use glo_msgs::rosgraph_msgs::Clock;
-    use glo_nodes::qos;
+    use glo_ros::qos;
 
     fn write_sample(dir: &Path, n: u32, opts: WriteOptions) -> BagWriter {
         let mut w = BagWriter::create(dir, opts).unwrap();

@@ -497,7 +497,7 @@ impl BagMetadata {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glo_nodes::qos;
+    use glo_ros::qos;
 
     fn sample(version: u32) -> BagMetadata {
         BagMetadata {

@@ -3,8 +3,9 @@
 //! one step, and the number of EDs connected to each UAV over time with the quota line
 //! (`association.quota`, Lambda_max).
 //!
-//! The mission comes from a bag (`/eds`, `/uavN/pose`, `/association`, `/metrics`; the scenario
-//! from metadata.yaml's `custom_data` `glo.scenario`, which `glo record` writes) or from a
+//! The mission comes from a bag (`/eds`, `/uavN/pose`, `/association`, `/metrics` under the
+//! namespace it was recorded under, resolved through the topic table, `glo_ros::topics`; the
+//! scenario from metadata.yaml's `custom_data` `glo.scenario`, which `glo record` writes) or from a
 //! `glo episode --trace` file (its header and steps). Text uses DejaVu Sans, embedded (crate
 //! `dejavu`), so no system font is needed.
 
@@ -17,8 +18,11 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
+use glo_ros::topics::{Topic, Topics};
+use glo_ros::wire;
+
 use crate::bag::Bag;
-use crate::types::{Decoded, MsgType};
+use crate::types::{from_cdr, MsgType, SuiteMessage};
 
 /// One step of a mission as the plots need it.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,6 +49,7 @@ pub struct MissionView {
 }
 
 impl MissionView {
+    /// The number of UAVs (of the first step).
     pub fn n_uavs(&self) -> usize {
         self.steps.first().map_or(0, |s| s.positions.len())
     }
@@ -148,27 +153,18 @@ impl MissionView {
                 ),
             },
         };
-        let decode = |topic: &str, want: MsgType| -> Result<Vec<Decoded>> {
-            let Some(ch) = bag.channel(topic) else {
-                return Ok(Vec::new());
-            };
-            if MsgType::from_ros_name(&ch.type_name) != Some(want) {
-                bail!(
-                    "{origin}: {topic} has type {}, expected {want}",
-                    ch.type_name
-                );
-            }
-            bag.messages_of(topic)
-                .enumerate()
-                .map(|(i, m)| {
-                    want.decode(&m.data)
-                        .with_context(|| format!("{origin}: message {i} of {topic}"))
-                })
-                .collect()
-        };
-        let eds: Vec<[f64; 2]> = match decode("/eds", MsgType::EdPositions)?.into_iter().last() {
-            Some(Decoded::EdPositions(e)) => e.positions.iter().map(|p| [p.x, p.y]).collect(),
-            _ => bail!("{origin} has no /eds message (the ED layout)"),
+        // The names the suite had under the namespace the bag was recorded under.
+        let ns = Topics::infer_namespace(
+            bag.channels
+                .values()
+                .map(|c| (c.topic.as_str(), c.type_name.as_str())),
+        )
+        .with_context(|| format!("{origin}: which suite to plot"))?;
+        let topics = Topics::new(ns.as_deref().unwrap_or("/"), scenario.time.steps)?;
+        let eds_topic = topics.eds().ros();
+        let eds: Vec<[f64; 2]> = match decode(bag, &origin, &topics.eds())?.into_iter().last() {
+            Some(e) => e.positions.iter().map(|p| [p.x, p.y]).collect(),
+            None => bail!("{origin} has no {eds_topic} message (the ED layout)"),
         };
         let dt = scenario.dt();
         // Every step index is bounded by the scenario's T (poses at 0..=T, the rest 0..T), so
@@ -177,37 +173,36 @@ impl MissionView {
         // Poses by UAV, indexed by step (their stamps are t dt).
         let mut poses: Vec<Vec<Option<[f64; 2]>>> = Vec::new();
         for u in 0.. {
-            let topic = format!("/uav{u}/pose");
+            let pose = topics.pose(u);
+            let topic = pose.ros();
             if bag.channel(&topic).is_none() {
                 break;
             }
             let mut by_step = Vec::new();
-            for d in decode(&topic, MsgType::PoseStamped)? {
-                if let Decoded::PoseStamped(p) = d {
-                    let Some(k) = glo_nodes::wire::step_of(&p.header.stamp, dt) else {
-                        bail!(
-                            "{origin}: a pose of {topic} is stamped {:?}, no step's time",
-                            p.header.stamp
-                        );
-                    };
-                    let k = k as usize;
-                    if k > t_max {
-                        bail!(
-                            "{origin}: a pose of {topic} is stamped {:?}, step {k}, after the \
-                             mission's last step {t_max} (time.steps)",
-                            p.header.stamp
-                        );
-                    }
-                    if by_step.len() <= k {
-                        by_step.resize(k + 1, None);
-                    }
-                    by_step[k] = Some([p.pose.position.x, p.pose.position.y]);
+            for p in decode(bag, &origin, &pose)? {
+                let Some(k) = wire::step_of(&p.header.stamp, dt) else {
+                    bail!(
+                        "{origin}: a pose of {topic} is stamped {:?}, no step's time",
+                        p.header.stamp
+                    );
+                };
+                let k = k as usize;
+                if k > t_max {
+                    bail!(
+                        "{origin}: a pose of {topic} is stamped {:?}, step {k}, after the \
+                         mission's last step {t_max} (time.steps)",
+                        p.header.stamp
+                    );
                 }
+                if by_step.len() <= k {
+                    by_step.resize(k + 1, None);
+                }
+                by_step[k] = Some([p.pose.position.x, p.pose.position.y]);
             }
             poses.push(by_step);
         }
         if poses.is_empty() {
-            bail!("{origin} has no /uav0/pose topic");
+            bail!("{origin} has no {} topic", topics.pose(0).ros());
         }
         let n = poses.len();
         let step_in_range = |topic: &str, i: usize, step: u32| -> Result<usize> {
@@ -220,52 +215,51 @@ impl MissionView {
             }
             Ok(k)
         };
+        let assoc_topic = topics.association().ros();
         let mut assoc: Vec<Option<Vec<i32>>> = Vec::new();
-        for (i, d) in decode("/association", MsgType::Association)?
+        for (i, a) in decode(bag, &origin, &topics.association())?
             .into_iter()
             .enumerate()
         {
-            if let Decoded::Association(a) = d {
-                let k = step_in_range("/association", i, a.step)?;
-                if a.uav_of_ed.len() != eds.len() {
-                    bail!(
-                        "{origin}: message {i} of /association (step {k}) assigns {} EDs, but \
-                         /eds has {}",
-                        a.uav_of_ed.len(),
-                        eds.len()
-                    );
-                }
-                if let Some(bad) = a.uav_of_ed.iter().find(|&&u| u < -1 || u >= n as i32) {
-                    bail!(
-                        "{origin}: message {i} of /association (step {k}) assigns an ED to UAV \
-                         {bad}, but the bag has {n} UAVs (-1 for none)"
-                    );
-                }
-                if assoc.len() <= k {
-                    assoc.resize(k + 1, None);
-                }
-                assoc[k] = Some(a.uav_of_ed);
+            let k = step_in_range(&assoc_topic, i, a.step)?;
+            if a.uav_of_ed.len() != eds.len() {
+                bail!(
+                    "{origin}: message {i} of {assoc_topic} (step {k}) assigns {} EDs, but \
+                     {eds_topic} has {}",
+                    a.uav_of_ed.len(),
+                    eds.len()
+                );
             }
+            if let Some(bad) = a.uav_of_ed.iter().find(|&&u| u < -1 || u >= n as i32) {
+                bail!(
+                    "{origin}: message {i} of {assoc_topic} (step {k}) assigns an ED to UAV \
+                     {bad}, but the bag has {n} UAVs (-1 for none)"
+                );
+            }
+            if assoc.len() <= k {
+                assoc.resize(k + 1, None);
+            }
+            assoc[k] = Some(a.uav_of_ed);
         }
+        let metrics_topic = topics.metrics().ros();
+        let poses_of = topics.pose(0).ros().replace("/uav0/", "/uavN/");
         let mut connected: Vec<Option<Vec<usize>>> = Vec::new();
-        for (i, d) in decode("/metrics", MsgType::StepMetrics)?
+        for (i, m) in decode(bag, &origin, &topics.metrics())?
             .into_iter()
             .enumerate()
         {
-            if let Decoded::StepMetrics(m) = d {
-                let k = step_in_range("/metrics", i, m.step)?;
-                if m.associated.len() != n {
-                    bail!(
-                        "{origin}: message {i} of /metrics (step {k}) counts the EDs of {} UAVs \
-                         (associated), but the bag has {n} UAVs (/uavN/pose topics)",
-                        m.associated.len()
-                    );
-                }
-                if connected.len() <= k {
-                    connected.resize(k + 1, None);
-                }
-                connected[k] = Some(m.associated.iter().map(|&a| a as usize).collect());
+            let k = step_in_range(&metrics_topic, i, m.step)?;
+            if m.associated.len() != n {
+                bail!(
+                    "{origin}: message {i} of {metrics_topic} (step {k}) counts the EDs of {} \
+                     UAVs (associated), but the bag has {n} UAVs ({poses_of} topics)",
+                    m.associated.len()
+                );
             }
+            if connected.len() <= k {
+                connected.resize(k + 1, None);
+            }
+            connected[k] = Some(m.associated.iter().map(|&a| a as usize).collect());
         }
         let steps_flown = poses.iter().map(Vec::len).min().unwrap_or(0);
         let mut steps = Vec::new();
@@ -311,6 +305,28 @@ impl MissionView {
             .find(|s| s.t == t)
             .unwrap_or_else(|| self.steps.last().expect("a mission has steps"))
     }
+}
+
+/// The messages of `topic` in `bag`, decoded as the table's type (none when the bag lacks the
+/// topic); a channel of another type is refused.
+fn decode<M: SuiteMessage>(bag: &Bag, origin: &str, topic: &Topic<M>) -> Result<Vec<M>> {
+    let name = topic.ros();
+    let Some(ch) = bag.channel(&name) else {
+        return Ok(Vec::new());
+    };
+    if MsgType::from_ros_name(&ch.type_name) != Some(M::TYPE) {
+        bail!(
+            "{origin}: {name} has type {}, expected {}",
+            ch.type_name,
+            M::TYPE
+        );
+    }
+    bag.messages_of(&name)
+        .enumerate()
+        .map(|(i, m)| {
+            from_cdr::<M>(&m.data).with_context(|| format!("{origin}: message {i} of {name}"))
+        })
+        .collect()
 }
 
 /// The PNG files `plot` writes.
@@ -620,7 +636,7 @@ mod tests {
     use crate::types::to_cdr;
     use glo_msgs::geometry_msgs::{Point, PoseStamped};
     use glo_msgs::glo_msgs::{Association, EdPositions, StepMetrics};
-    use glo_nodes::{qos, wire};
+    use glo_ros::topics::AnyTopic;
 
     /// What a small mission bag (2 UAVs, 4 EDs, 10 steps) holds before it is written.
     struct Msgs {
@@ -631,6 +647,12 @@ mod tests {
 
     /// Writes the small mission's bag into `dir`, after `damage` has changed its messages.
     fn mission_bag(dir: &Path, damage: impl FnOnce(&mut Msgs)) -> Bag {
+        mission_bag_in(dir, &["/"], damage)
+    }
+
+    /// The small mission's bag with its topics under each of `namespaces` (as `glo record
+    /// --namespace NS` names them), after `damage` has changed its messages.
+    fn mission_bag_in(dir: &Path, namespaces: &[&str], damage: impl FnOnce(&mut Msgs)) -> Bag {
         let sc = Scenario::default()
             .with_overrides(&["time.steps=10", "time.t_total_s=5", "ed.count=4"])
             .unwrap();
@@ -671,13 +693,19 @@ mod tests {
             ..WriteOptions::default()
         };
         let mut w = BagWriter::create(dir, opts).unwrap();
-        let q = [OfferedQos::from_profile(&qos::step(t_n))];
         let mut ns = 1_000_000_000;
         let mut put = |w: &mut BagWriter, topic: usize, data: Vec<u8>| {
             ns += 1000;
             w.write(topic, 0, ns, ns, &data).unwrap();
         };
-        let eds = w.add_topic("/eds", "glo_msgs/msg/EdPositions", &q).unwrap();
+        let add = |w: &mut BagWriter, t: AnyTopic| {
+            w.add_topic(
+                &t.name.ros(),
+                &t.ty.ros_name(),
+                &[OfferedQos::from_profile(&t.qos)],
+            )
+            .unwrap()
+        };
         let e = EdPositions {
             positions: (0..4)
                 .map(|i| Point {
@@ -688,27 +716,24 @@ mod tests {
                 .collect(),
             ..Default::default()
         };
-        put(&mut w, eds, to_cdr(&e).unwrap());
-        for (u, poses) in m.poses.iter().enumerate() {
-            let topic = format!("/uav{u}/pose");
-            let i = w
-                .add_topic(&topic, "geometry_msgs/msg/PoseStamped", &q)
-                .unwrap();
-            for p in poses {
-                put(&mut w, i, to_cdr(p).unwrap());
+        for suite in namespaces {
+            let topics = Topics::new(suite, t_n).unwrap();
+            let eds = add(&mut w, topics.eds().erased());
+            put(&mut w, eds, to_cdr(&e).unwrap());
+            for (u, poses) in m.poses.iter().enumerate() {
+                let i = add(&mut w, topics.pose(u).erased());
+                for p in poses {
+                    put(&mut w, i, to_cdr(p).unwrap());
+                }
             }
-        }
-        let a = w
-            .add_topic("/association", "glo_msgs/msg/Association", &q)
-            .unwrap();
-        for x in &m.assoc {
-            put(&mut w, a, to_cdr(x).unwrap());
-        }
-        let k = w
-            .add_topic("/metrics", "glo_msgs/msg/StepMetrics", &q)
-            .unwrap();
-        for x in &m.metrics {
-            put(&mut w, k, to_cdr(x).unwrap());
+            let a = add(&mut w, topics.association().erased());
+            for x in &m.assoc {
+                put(&mut w, a, to_cdr(x).unwrap());
+            }
+            let k = add(&mut w, topics.metrics().erased());
+            for x in &m.metrics {
+                put(&mut w, k, to_cdr(x).unwrap());
+            }
         }
         w.finish().unwrap();
         Bag::open(dir).unwrap()
@@ -716,7 +741,17 @@ mod tests {
 
     /// The error of reading (and, were it read, plotting) a damaged mission bag.
     fn refused(tmp: &Path, name: &str, damage: impl FnOnce(&mut Msgs)) -> String {
-        let bag = mission_bag(&tmp.join(name), damage);
+        refused_in(tmp, name, &["/"], damage)
+    }
+
+    /// `refused` for a bag with its topics under `namespaces`.
+    fn refused_in(
+        tmp: &Path,
+        name: &str,
+        namespaces: &[&str],
+        damage: impl FnOnce(&mut Msgs),
+    ) -> String {
+        let bag = mission_bag_in(&tmp.join(name), namespaces, damage);
         match MissionView::from_bag(&bag, None) {
             Err(e) => format!("{e:#}"),
             Ok(m) => {
@@ -760,6 +795,38 @@ mod tests {
         );
         let e = refused(tmp, "bad_uav", |m| m.assoc[0].uav_of_ed[2] = 7);
         assert!(e.contains("UAV 7"), "{e}");
+    }
+
+    #[test]
+    fn a_bag_recorded_under_a_namespace_plots() {
+        let tmp = tempfile::tempdir().unwrap();
+        let tmp = tmp.path();
+        let root = MissionView::from_bag(&mission_bag(&tmp.join("root"), |_| {}), None).unwrap();
+        for (name, ns) in [("fleet", "/fleet"), ("deep", "/glo/a")] {
+            let bag = mission_bag_in(&tmp.join(name), &[ns], |_| {});
+            // Only the namespaced names are in the bag.
+            assert!(bag.channel("/eds").is_none() && bag.channel("/uav0/pose").is_none());
+            assert!(bag.channel(&format!("{ns}/uav1/pose")).is_some());
+            let m = MissionView::from_bag(&bag, None).unwrap();
+            assert_eq!((m.steps.len(), m.n_uavs(), m.eds.len()), (10, 2, 4));
+            assert_eq!(m.steps, root.steps);
+            assert_eq!(m.eds, root.eds);
+            assert_eq!(m.final_positions, root.final_positions);
+            let p = plot(&m, &tmp.join(format!("{name}_out")), 3).unwrap();
+            for f in [p.trajectories, p.links_3d, p.connected] {
+                let b = std::fs::read(&f).unwrap();
+                assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{}", f.display());
+            }
+            // Its errors name the namespaced topics.
+            let e = refused_in(tmp, &format!("{name}_late_assoc"), &[ns], |m| {
+                m.assoc[2].step = u32::MAX - 1
+            });
+            assert!(e.contains(&format!("message 2 of {ns}/association")), "{e}");
+        }
+        // Two suites in one bag: which to plot is not guessed.
+        let bag = mission_bag_in(&tmp.join("two"), &["/a", "/b"], |_| {});
+        let e = format!("{:#}", MissionView::from_bag(&bag, None).unwrap_err());
+        assert!(e.contains("several namespaces: /a, /b"), "{e}");
     }
 
     #[test]
@@ -852,22 +919,36 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let trace = tmp.path().join("t.jsonl");
         let mut text = serde_json::to_string(&TraceHeader::of(&env)).unwrap() + "\n";
+        // The model's own association at step 5 and its decoded-link counts, read from the env
+        // (not from the trace the view is built from).
+        let mut at5: Option<(Vec<i32>, Vec<u32>, Vec<u32>)> = None;
         glo_model::episode::run_episode(&mut env, &mut agents, 0, |e| {
+            if e.last().t == 5 {
+                let l = &e.last().links;
+                at5 = Some((
+                    e.association_used().to_vec(),
+                    l.associated.clone(),
+                    l.decoded.clone(),
+                ));
+            }
             text += &(serde_json::to_string(&TraceStep::of(e)).unwrap() + "\n");
         })
         .unwrap();
+        let (model_assoc, model_associated, model_decoded) = at5.unwrap();
         std::fs::write(&trace, text).unwrap();
         let m = MissionView::from_trace(&trace, 0).unwrap();
         assert_eq!((m.steps.len(), m.n_uavs(), m.eds.len()), (20, 2, 50));
         let s = m.at(5);
         assert_eq!(s.t, 5);
-        // Connected counts agree with the per-ED association.
+        // The view's per-ED association is the model's, and each UAV's connected count is the
+        // model's own count of its associated EDs, all of them decoded here (reading 16:
+        // decoding practically never fails at the default link budget).
+        assert_eq!(s.uav_of_ed, model_assoc);
         for u in 0..2 {
-            assert_eq!(
-                s.connected[u],
-                s.uav_of_ed.iter().filter(|&&a| a == u as i32).count()
-            );
+            assert_eq!(s.connected[u] as u32, model_associated[u]);
+            assert_eq!(s.connected[u] as u32, model_decoded[u]);
         }
+        assert!(s.connected.iter().sum::<usize>() > 0);
         let p = plot(&m, &tmp.path().join("out"), 5).unwrap();
         for f in [p.trajectories, p.links_3d, p.connected] {
             let b = std::fs::read(&f).unwrap();

@@ -1,8 +1,9 @@
-//! The recorder: subscribes to every topic of the suite's topic graph (for the scenario's U) with
-//! the suite's QoS, like `ros2 bag record -a`, and writes each sample to a bag as it arrives.
+//! The recorder: subscribes to every topic of the suite's topic table (`glo_ros::topics`, for
+//! the scenario's U) with the table's types and QoS, like `ros2 bag record -a`, and writes each
+//! sample to a bag as it arrives.
 //!
 //! The step topics' writers keep the whole mission (reliable, transient local, keep last
-//! T + 1; `glo_nodes::qos`), and so does the recorder's reader, so a recorder that matches late
+//! T + 1; `glo_ros::qos`), and so does the recorder's reader, so a recorder that matches late
 //! still gets every step from t = 0. `/clock` is best effort and volatile (rclcpp's clock QoS):
 //! the recorder gets the clock samples published after it matched the sim's writer.
 //!
@@ -20,57 +21,13 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result};
 use futures::stream::{LocalBoxStream, StreamExt};
-use glo_msgs::geometry_msgs::PoseStamped;
-use glo_msgs::glo_msgs::{
-    AssociatedEds, Association, EdPositions, GainMatrix, LoraConfig, StepMetrics, UavStatus,
-};
-use glo_msgs::rosgraph_msgs::Clock;
-use glo_msgs::RosMessage;
-use glo_nodes::dds;
-use glo_nodes::qos;
-use glo_nodes::topics::{TopicName, Topics};
-use ros2_client::{Node, QosProfile};
-use serde::{de::DeserializeOwned, Serialize};
+use glo_ros::dds;
+use glo_ros::topics::AnyTopic;
+use ros2_client::Node;
 
 use crate::bag::{BagSummary, BagWriter};
 use crate::metadata::OfferedQos;
-use crate::types::{to_cdr, MsgType};
-
-/// One topic to record.
-#[derive(Debug, Clone)]
-pub struct Planned {
-    pub name: TopicName,
-    pub ty: MsgType,
-    /// The QoS the suite's writer offers, and the recorder's reader requests.
-    pub qos: QosProfile,
-}
-
-/// Every topic of the suite's topic graph for `uavs` UAVs and a mission of `steps` steps, in
-/// the README's order: /clock, /eds, /gains, /association, /metrics, then per UAV its pose,
-/// status, associated EDs, setpoint and LoRa configuration.
-pub fn suite_topics(topics: &Topics, uavs: usize, steps: usize) -> Vec<Planned> {
-    let step = qos::step(steps);
-    let p = |name: TopicName, ty: MsgType, qos: &QosProfile| Planned {
-        name,
-        ty,
-        qos: qos.clone(),
-    };
-    let mut v = vec![
-        p(topics.clock(), MsgType::Clock, &qos::clock()),
-        p(topics.eds(), MsgType::EdPositions, &qos::latched()),
-        p(topics.gains(), MsgType::GainMatrix, &step),
-        p(topics.association(), MsgType::Association, &step),
-        p(topics.metrics(), MsgType::StepMetrics, &step),
-    ];
-    for u in 0..uavs {
-        v.push(p(topics.pose(u), MsgType::PoseStamped, &step));
-        v.push(p(topics.status(u), MsgType::UavStatus, &step));
-        v.push(p(topics.associated_eds(u), MsgType::AssociatedEds, &step));
-        v.push(p(topics.setpoint(u), MsgType::PoseStamped, &step));
-        v.push(p(topics.lora_config(u), MsgType::LoraConfig, &step));
-    }
-    v
-}
+use crate::types::{to_cdr, MsgVisitor, SuiteMessage};
 
 /// How the recorder runs.
 #[derive(Debug, Clone)]
@@ -108,45 +65,34 @@ struct Sample {
     got: std::result::Result<(Vec<u8>, i64, Option<i64>), String>,
 }
 
-/// A stream of the samples of one topic, owning its subscription.
-fn samples<M>(node: &mut Node, p: &Planned, topic: usize) -> Result<LocalBoxStream<'static, Sample>>
-where
-    M: RosMessage + Serialize + DeserializeOwned + 'static,
-{
-    let sub = dds::subscription::<M>(node, &p.name, &p.qos)?;
-    Ok(futures::stream::unfold(sub, move |sub| async move {
-        let got = match sub.async_take().await {
-            Ok((m, info)) => to_cdr(&m)
-                .map(|b| {
-                    (
-                        b,
-                        info.sequence_number(),
-                        info.source_timestamp().map(|t| t.to_nanos()),
-                    )
-                })
-                .map_err(|e| format!("{e:#}")),
-            Err(e) => Err(format!("{e:?}")),
-        };
-        Some((Sample { topic, got }, sub))
-    })
-    .boxed_local())
+/// Subscribes to one topic of the plan: a stream of its samples, owning its subscription.
+struct Subscribe<'a> {
+    node: &'a mut Node,
+    topic: &'a AnyTopic,
+    index: usize,
 }
 
-fn subscribe(
-    node: &mut Node,
-    p: &Planned,
-    topic: usize,
-) -> Result<LocalBoxStream<'static, Sample>> {
-    match p.ty {
-        MsgType::Clock => samples::<Clock>(node, p, topic),
-        MsgType::EdPositions => samples::<EdPositions>(node, p, topic),
-        MsgType::GainMatrix => samples::<GainMatrix>(node, p, topic),
-        MsgType::Association => samples::<Association>(node, p, topic),
-        MsgType::AssociatedEds => samples::<AssociatedEds>(node, p, topic),
-        MsgType::PoseStamped => samples::<PoseStamped>(node, p, topic),
-        MsgType::UavStatus => samples::<UavStatus>(node, p, topic),
-        MsgType::LoraConfig => samples::<LoraConfig>(node, p, topic),
-        MsgType::StepMetrics => samples::<StepMetrics>(node, p, topic),
+impl MsgVisitor for Subscribe<'_> {
+    type Output = Result<LocalBoxStream<'static, Sample>>;
+    fn visit<M: SuiteMessage>(self) -> Self::Output {
+        let sub = dds::subscription_at::<M>(self.node, &self.topic.name, &self.topic.qos)?;
+        let topic = self.index;
+        Ok(futures::stream::unfold(sub, move |sub| async move {
+            let got = match sub.async_take().await {
+                Ok((m, info)) => to_cdr(&m)
+                    .map(|b| {
+                        (
+                            b,
+                            info.sequence_number(),
+                            info.source_timestamp().map(|t| t.to_nanos()),
+                        )
+                    })
+                    .map_err(|e| format!("{e:#}")),
+                Err(e) => Err(format!("{e:?}")),
+            };
+            Some((Sample { topic, got }, sub))
+        })
+        .boxed_local())
     }
 }
 
@@ -176,10 +122,11 @@ fn stop_signal() -> Result<impl std::future::Future<Output = ()>> {
     }
 }
 
-/// Records `plan` on `node` into `bag` until SIGINT/SIGTERM, then closes the bag.
+/// Records `plan` (the suite's topics: `glo_ros::topics::Topics::all`) on `node` into `bag`
+/// until SIGINT/SIGTERM, then closes the bag.
 pub async fn record(
     node: &mut Node,
-    plan: &[Planned],
+    plan: &[AnyTopic],
     mut bag: BagWriter,
     opts: &RecordOptions,
 ) -> Result<Recorded> {
@@ -191,7 +138,11 @@ pub async fn record(
             &[OfferedQos::from_profile(&p.qos)],
         )?;
         debug_assert_eq!(idx, i);
-        streams.push(subscribe(node, p, i)?);
+        streams.push(p.ty.visit(Subscribe {
+            node,
+            topic: p,
+            index: i,
+        })?);
     }
     let mut incoming = futures::stream::select_all(streams);
     // The handlers exist before anyone is told the recorder is ready, so a stop signal sent

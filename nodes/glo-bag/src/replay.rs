@@ -13,19 +13,13 @@ use std::collections::BTreeMap;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
-use glo_msgs::geometry_msgs::PoseStamped;
-use glo_msgs::glo_msgs::{
-    AssociatedEds, Association, EdPositions, GainMatrix, LoraConfig, StepMetrics, UavStatus,
-};
-use glo_msgs::rosgraph_msgs::Clock;
-use glo_msgs::RosMessage;
-use glo_nodes::dds;
-use ros2_client::{MessageTypeName, Name, Node, Publisher, QosProfile};
-use serde::Serialize;
+use glo_ros::dds;
+use glo_ros::topics::TopicName;
+use ros2_client::{Node, Publisher, QosProfile};
 
 use crate::bag::Bag;
 use crate::metadata::OfferedQos;
-use crate::types::{from_cdr, MsgType};
+use crate::types::{from_cdr, MsgType, MsgVisitor, SuiteMessage};
 
 /// How a bag is played.
 #[derive(Debug, Clone)]
@@ -65,101 +59,49 @@ pub struct Replayed {
     pub interrupted: bool,
 }
 
-/// A typed publisher of one topic.
-enum AnyPublisher {
-    Clock(Publisher<Clock>),
-    EdPositions(Publisher<EdPositions>),
-    GainMatrix(Publisher<GainMatrix>),
-    Association(Publisher<Association>),
-    AssociatedEds(Publisher<AssociatedEds>),
-    PoseStamped(Publisher<PoseStamped>),
-    UavStatus(Publisher<UavStatus>),
-    LoraConfig(Publisher<LoraConfig>),
-    StepMetrics(Publisher<StepMetrics>),
+/// A typed publisher of one topic, behind its message type.
+trait AnyPublisher {
+    /// Decodes `data` as the topic's type and publishes it.
+    fn publish<'a>(
+        &'a self,
+        data: &'a [u8],
+    ) -> std::pin::Pin<Box<dyn std::future::Future<Output = Result<()>> + 'a>>;
+    /// How many subscriptions match it.
+    fn subscriptions(&self, node: &Node) -> usize;
 }
 
-async fn send<M: Serialize + serde::de::DeserializeOwned + std::fmt::Debug + 'static>(
-    p: &Publisher<M>,
-    data: &[u8],
-) -> Result<()> {
-    let m: M = from_cdr(data)?;
-    p.async_publish(m)
-        .await
-        .map_err(|e| anyhow::anyhow!("publishing: {e:?}"))
-}
-
-impl AnyPublisher {
-    async fn publish(&self, data: &[u8]) -> Result<()> {
-        match self {
-            AnyPublisher::Clock(p) => send(p, data).await,
-            AnyPublisher::EdPositions(p) => send(p, data).await,
-            AnyPublisher::GainMatrix(p) => send(p, data).await,
-            AnyPublisher::Association(p) => send(p, data).await,
-            AnyPublisher::AssociatedEds(p) => send(p, data).await,
-            AnyPublisher::PoseStamped(p) => send(p, data).await,
-            AnyPublisher::UavStatus(p) => send(p, data).await,
-            AnyPublisher::LoraConfig(p) => send(p, data).await,
-            AnyPublisher::StepMetrics(p) => send(p, data).await,
-        }
+impl<M: SuiteMessage> AnyPublisher for Publisher<M> {
+    fn publish<'a>(
+        &'a self,
+        data: &'a [u8],
+    ) -> std::pin::Pin<Box<dyn std::future::Future<Output = Result<()>> + 'a>> {
+        Box::pin(async move {
+            let m: M = from_cdr(data)?;
+            self.async_publish(m)
+                .await
+                .map_err(|e| anyhow::anyhow!("publishing: {e:?}"))
+        })
     }
 
     fn subscriptions(&self, node: &Node) -> usize {
-        match self {
-            AnyPublisher::Clock(p) => p.get_subscription_count(node),
-            AnyPublisher::EdPositions(p) => p.get_subscription_count(node),
-            AnyPublisher::GainMatrix(p) => p.get_subscription_count(node),
-            AnyPublisher::Association(p) => p.get_subscription_count(node),
-            AnyPublisher::AssociatedEds(p) => p.get_subscription_count(node),
-            AnyPublisher::PoseStamped(p) => p.get_subscription_count(node),
-            AnyPublisher::UavStatus(p) => p.get_subscription_count(node),
-            AnyPublisher::LoraConfig(p) => p.get_subscription_count(node),
-            AnyPublisher::StepMetrics(p) => p.get_subscription_count(node),
-        }
+        self.get_subscription_count(node)
     }
 }
 
-/// `(namespace, base)` of a fully qualified topic name: `/uav0/pose` -> (`/uav0`, `pose`).
-pub fn split_topic(topic: &str) -> Result<(String, String)> {
-    let Some(rest) = topic.strip_prefix('/') else {
-        bail!("topic `{topic}` is not a fully qualified name (it must start with /)");
-    };
-    match rest.rsplit_once('/') {
-        Some((ns, base)) => Ok((format!("/{ns}"), base.to_string())),
-        None => Ok(("/".to_string(), rest.to_string())),
+/// Creates the publisher of one recorded topic for its type.
+struct MakePublisher<'a> {
+    node: &'a mut Node,
+    topic: &'a str,
+    qos: &'a QosProfile,
+}
+
+impl MsgVisitor for MakePublisher<'_> {
+    type Output = Result<Box<dyn AnyPublisher>>;
+    fn visit<M: SuiteMessage>(self) -> Self::Output {
+        let name = TopicName::parse(self.topic)?;
+        let p = dds::publisher_at::<M>(self.node, &name, self.qos)?;
+        Ok(Box::new(p))
     }
-}
-
-fn publisher_of<M: RosMessage + Serialize>(
-    node: &mut Node,
-    topic: &str,
-    qos: &QosProfile,
-) -> Result<Publisher<M>> {
-    let (ns, base) = split_topic(topic)?;
-    let name = Name::new(&ns, &base).with_context(|| format!("topic name {topic}"))?;
-    let t = node
-        .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
-        .with_context(|| format!("creating topic {topic}"))?;
-    node.create_publisher::<M>(&t, Some(qos.clone()))
-        .with_context(|| format!("creating a publisher on {topic}"))
-}
-
-fn make_publisher(
-    node: &mut Node,
-    ty: MsgType,
-    topic: &str,
-    qos: &QosProfile,
-) -> Result<AnyPublisher> {
-    Ok(match ty {
-        MsgType::Clock => AnyPublisher::Clock(publisher_of(node, topic, qos)?),
-        MsgType::EdPositions => AnyPublisher::EdPositions(publisher_of(node, topic, qos)?),
-        MsgType::GainMatrix => AnyPublisher::GainMatrix(publisher_of(node, topic, qos)?),
-        MsgType::Association => AnyPublisher::Association(publisher_of(node, topic, qos)?),
-        MsgType::AssociatedEds => AnyPublisher::AssociatedEds(publisher_of(node, topic, qos)?),
-        MsgType::PoseStamped => AnyPublisher::PoseStamped(publisher_of(node, topic, qos)?),
-        MsgType::UavStatus => AnyPublisher::UavStatus(publisher_of(node, topic, qos)?),
-        MsgType::LoraConfig => AnyPublisher::LoraConfig(publisher_of(node, topic, qos)?),
-        MsgType::StepMetrics => AnyPublisher::StepMetrics(publisher_of(node, topic, qos)?),
-    })
 }
 
 /// The QoS a player offers for a topic recorded with `offered` and holding `count` messages.
@@ -183,7 +125,7 @@ pub async fn replay(node: &mut Node, bag: &Bag, opts: &ReplayOptions) -> Result<
             bail!("topic {t} is not in the bag (it has {})", have.join(", "));
         }
     }
-    let mut pubs: BTreeMap<u16, (String, AnyPublisher)> = BTreeMap::new();
+    let mut pubs: BTreeMap<u16, (String, Box<dyn AnyPublisher>)> = BTreeMap::new();
     for c in bag.channels.values() {
         if !opts.topics.is_empty() && !opts.topics.contains(&c.topic) {
             continue;
@@ -194,7 +136,7 @@ pub async fn replay(node: &mut Node, bag: &Bag, opts: &ReplayOptions) -> Result<
                 bag.mcap.display(),
                 c.topic,
                 c.type_name,
-                MsgType::ALL.map(|t| t.ros_name()).join(", ")
+                MsgType::ALL.map(MsgType::ros_name).join(", ")
             );
         };
         if c.message_encoding != "cdr" {
@@ -207,10 +149,12 @@ pub async fn replay(node: &mut Node, bag: &Bag, opts: &ReplayOptions) -> Result<
         }
         let count = bag.messages.iter().filter(|m| m.channel == c.id).count();
         let qos = replay_qos(&c.offered_qos, count);
-        pubs.insert(
-            c.id,
-            (c.topic.clone(), make_publisher(node, ty, &c.topic, &qos)?),
-        );
+        let p = ty.visit(MakePublisher {
+            node,
+            topic: &c.topic,
+            qos: &qos,
+        })?;
+        pubs.insert(c.id, (c.topic.clone(), p));
     }
     let mut order: Vec<usize> = (0..bag.messages.len())
         .filter(|&i| pubs.contains_key(&bag.messages[i].channel))
@@ -293,18 +237,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn topics_split_into_namespace_and_name() {
-        assert_eq!(split_topic("/clock").unwrap(), ("/".into(), "clock".into()));
-        assert_eq!(
-            split_topic("/glo/uav1/pose").unwrap(),
-            ("/glo/uav1".into(), "pose".into())
-        );
-        assert!(split_topic("uav0/pose").is_err());
-    }
-
-    #[test]
     fn recorded_qos_is_offered_again() {
-        let step = glo_nodes::qos::step(400);
+        let step = glo_ros::qos::step(400);
         assert_eq!(replay_qos(&[OfferedQos::from_profile(&step)], 401), step);
         let none = replay_qos(&[], 5);
         assert_eq!(

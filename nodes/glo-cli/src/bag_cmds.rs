@@ -1,12 +1,10 @@
-//! `glo record`, `glo replay` and `glo plot`: thin commands over `glo_bag`, and the recorder
-//! process `glo mission --record` runs beside the suite.
+//! `glo record`, `glo replay` and `glo plot`: thin commands over `glo_bag` (`glo mission
+//! --record` runs `glo record` beside the suite, `mission::launch`).
 
-use std::fs::File;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::path::PathBuf;
+use std::time::Duration;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
 use glo_bag::plot::{self, MissionView};
 use glo_bag::record::{self, RecordOptions};
@@ -14,8 +12,8 @@ use glo_bag::replay::{self, ReplayOptions};
 use glo_bag::{metadata, Bag, BagWriter, WriteOptions};
 use glo_model::Model;
 use glo_nodes::config::{NodeArgs, PolicyArg, ScenarioArgs};
-use glo_nodes::topics::Topics;
-use glo_nodes::{dds, launch};
+use glo_ros::dds;
+use glo_ros::topics::Topics;
 use serde_json::json;
 
 /// Chunk compression of the MCAP file.
@@ -79,6 +77,7 @@ pub struct RecordArgs {
     reindex: bool,
 }
 
+/// `glo record`: records the running suite into a new bag (or repairs one, `--reindex`).
 pub fn record(args: RecordArgs) -> Result<()> {
     if !metadata::VERSIONS.contains(&args.bag_version) {
         bail!(
@@ -114,8 +113,8 @@ pub fn record(args: RecordArgs) -> Result<()> {
     let policy = r.policy(args.policy.as_ref())?;
     let sc = r.scenario.load_for(&policy)?;
     let model = Model::new(sc.clone())?;
-    let topics = Topics::new(&r.namespace)?;
-    let plan = record::suite_topics(&topics, model.n_uavs(), model.steps());
+    let topics = Topics::new(&r.namespace, model.steps())?;
+    let plan = topics.all(model.n_uavs());
     let writer = BagWriter::create(
         &args.dir,
         WriteOptions {
@@ -197,6 +196,7 @@ pub struct ReplayArgs {
     loopback: bool,
 }
 
+/// `glo replay`: publishes a bag back onto DDS.
 pub fn replay(args: ReplayArgs) -> Result<()> {
     for (name, v) in [("--delay-s", args.delay_s), ("--linger-s", args.linger_s)] {
         if !(v.is_finite() && v >= 0.0) {
@@ -263,6 +263,7 @@ pub struct PlotArgs {
     scenario: ScenarioArgs,
 }
 
+/// `glo plot`: draws Fig. 6 of a bag or a trace.
 pub fn plot(args: PlotArgs) -> Result<()> {
     let is_trace = args.input.is_file()
         && args
@@ -304,116 +305,4 @@ pub fn plot(args: PlotArgs) -> Result<()> {
         }))?
     );
     Ok(())
-}
-
-/// A `glo record` process beside the suite (`glo mission --record`).
-pub struct Recorder {
-    child: Child,
-    log: PathBuf,
-    dir: PathBuf,
-}
-
-fn tail(path: &Path) -> String {
-    let s = std::fs::read_to_string(path).unwrap_or_default();
-    let v: Vec<&str> = s.lines().collect();
-    v[v.len().saturating_sub(15)..].join("\n")
-}
-
-impl Recorder {
-    /// Starts `glo record DIR --config CONFIG` and waits until its subscriptions exist.
-    pub fn start(dir: &Path, config: &Path, run_dir: &Path) -> Result<Recorder> {
-        let ready = run_dir.join("recorder.ready");
-        let _ = std::fs::remove_file(&ready);
-        let log = run_dir.join("recorder.log");
-        let exe = std::env::current_exe().context("locating glo")?;
-        let err = File::create(&log).with_context(|| format!("creating {}", log.display()))?;
-        let mut cmd = Command::new(exe);
-        cmd.arg("record")
-            .arg(dir)
-            .arg("--config")
-            .arg(config)
-            .arg("--ready-file")
-            .arg(&ready)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::from(err));
-        // SIGTERM (the recorder closes its bag) if glo dies; glo's signals stop it too.
-        launch::catch_stop_signals();
-        launch::die_with_parent(&mut cmd);
-        let child = cmd.spawn().context("starting the recorder (glo record)")?;
-        let mut recorder = Recorder {
-            child,
-            log,
-            dir: dir.to_path_buf(),
-        };
-        if let Err(e) = launch::record_pid(run_dir, "recorder", recorder.child.id()) {
-            let _ = recorder.child.kill();
-            let _ = recorder.child.wait();
-            return Err(e);
-        }
-        let until = Instant::now() + Duration::from_secs(30);
-        while !ready.exists() {
-            if let Some(signal) = launch::stop_requested() {
-                let _ = recorder.stop();
-                return Err(launch::Interrupted {
-                    signal,
-                    stopped: vec!["recorder".into()],
-                }
-                .into());
-            }
-            let (child, log) = (&mut recorder.child, &recorder.log);
-            if let Some(s) = child.try_wait()? {
-                bail!(
-                    "the recorder exited ({s}) before it was ready; its log ({}):\n{}",
-                    log.display(),
-                    tail(log)
-                );
-            }
-            if Instant::now() > until {
-                let _ = child.kill();
-                let _ = child.wait();
-                bail!(
-                    "the recorder was not ready within 30 s; its log ({})",
-                    log.display()
-                );
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        tracing::info!(bag = %dir.display(), "recorder ready");
-        Ok(recorder)
-    }
-
-    /// SIGINT: the recorder takes what is still arriving, closes the bag and exits.
-    pub fn stop(mut self) -> Result<()> {
-        // SAFETY: kill(2) with our child's pid and a valid signal number.
-        unsafe {
-            libc::kill(self.child.id() as libc::pid_t, libc::SIGINT);
-        }
-        let until = Instant::now() + Duration::from_secs(20);
-        let status = loop {
-            if let Some(s) = self.child.try_wait()? {
-                break s;
-            }
-            if Instant::now() > until {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                bail!(
-                    "the recorder did not close {} within 20 s of SIGINT and was killed; its log ({}):\n{}",
-                    self.dir.display(),
-                    self.log.display(),
-                    tail(&self.log)
-                );
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        };
-        if !status.success() {
-            bail!(
-                "the recorder failed ({status}); its log ({}):\n{}",
-                self.log.display(),
-                tail(&self.log)
-            );
-        }
-        tracing::info!(bag = %self.dir.display(), "bag closed");
-        Ok(())
-    }
 }

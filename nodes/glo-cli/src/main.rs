@@ -16,6 +16,7 @@ use serde::Deserialize;
 
 mod bag_cmds;
 mod mission;
+mod node;
 use serde_json::json;
 
 #[derive(Parser)]
@@ -54,6 +55,13 @@ enum Command {
     /// Check or run an exported policy (NAME.onnx beside its model card NAME.json).
     #[command(subcommand)]
     Policy(PolicyCommand),
+    /// Run one node of the suite in this process (hidden): `glo node sim|association|gateway
+    /// ARGS...` is `sim_node ARGS...`, `association_node ARGS...` or `gateway_node ARGS...`: the
+    /// same flags (`glo node sim --help`), logs, stdout and exit code. Everything after the
+    /// node's name is the node's, not glo's. `glo mission` runs a node this way when its binary
+    /// is not beside glo, so that `cargo run --release -- mission` needs only glo built.
+    #[command(hide = true, disable_help_flag = true)]
+    Node(node::NodeArgs),
 }
 
 #[derive(Subcommand)]
@@ -61,8 +69,10 @@ enum PolicyCommand {
     /// Check a policy against a scenario: the card, the ONNX file's sha256, the observation
     /// layout, U and the action tables; load it and dry-run it. Prints the result as JSON.
     Check(PolicyCheckArgs),
-    /// Run a policy on given inputs, in consecutive batches, and print every output as JSON
-    /// (for parity tests). FILE.json: {"obs": [[...], ...], "h": [[...], ...], "agent": [...]}.
+    /// Run a policy on given inputs, in consecutive batches, and print every output (each head
+    /// by its name, h_next if recurrent, the greedy actions) as JSON (for parity tests).
+    /// FILE.json: {"obs": [[...], ...], "h": [[...], ...], "agent": [...]} (no "h" for a
+    /// feed-forward policy).
     Run(PolicyRunArgs),
 }
 
@@ -83,7 +93,8 @@ struct PolicyRunArgs {
     /// The policy's ONNX file; its model card is the same path with .json.
     #[arg(value_name = "PATH.onnx")]
     onnx: PathBuf,
-    /// Inputs: {"obs": [[...], ...], "h": [[...], ...], "agent": [...]}, one entry per row.
+    /// Inputs: {"obs": [[...], ...], "h": [[...], ...], "agent": [...]}, one entry per row
+    /// ("h" only for a recurrent policy).
     #[arg(long, value_name = "FILE.json")]
     inputs: PathBuf,
     /// ONNX backend: auto, ort or tract.
@@ -123,13 +134,8 @@ struct EpisodeArgs {
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "info,ort=warn".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    // The nodes' logging, with their DDS filters: `glo record` and `glo replay` run DDS here.
+    glo_ros::logging::init();
     match Cli::parse().command {
         Command::Episode(args) => episode(args),
         Command::Mission(args) => mission::mission(args),
@@ -142,6 +148,7 @@ fn main() -> Result<()> {
         }
         Command::Policy(PolicyCommand::Check(args)) => policy_check(args),
         Command::Policy(PolicyCommand::Run(args)) => policy_run(args),
+        Command::Node(args) => node::node(args),
     }
 }
 
@@ -176,7 +183,11 @@ fn policy_check(args: PolicyCheckArgs) -> Result<()> {
         "n_agents": card.n_agents,
         "observation": {"version": card.observation.version, "dim": card.observation.dim},
         "actions": {"nvec": card.actions.nvec},
-        "hidden": card.hidden,
+        "format_version": card.file_version,
+        "heads": card.heads,
+        "decoding": card.decoding,
+        "recurrent": card.recurrent,
+        "hidden": card.hidden(),
         "scenario_differences": differences,
     });
     println!("{}", serde_json::to_string_pretty(&v)?);
@@ -187,7 +198,9 @@ fn policy_check(args: PolicyCheckArgs) -> Result<()> {
 #[derive(Deserialize)]
 struct RunInputs {
     obs: Vec<Vec<f32>>,
-    h: Vec<Vec<f32>>,
+    /// The recurrent state per row; absent for a feed-forward policy.
+    #[serde(default)]
+    h: Option<Vec<Vec<f32>>>,
     agent: Vec<i64>,
 }
 
@@ -201,17 +214,32 @@ fn policy_run(args: PolicyRunArgs) -> Result<()> {
     let inputs: RunInputs = serde_json::from_str(&text)
         .with_context(|| format!("parsing {}", args.inputs.display()))?;
     let rows = inputs.agent.len();
-    if inputs.obs.len() != rows || inputs.h.len() != rows {
+    let h_rows = match (&inputs.h, policy.is_recurrent()) {
+        (Some(h), true) => h.clone(),
+        (None, false) => vec![Vec::new(); rows],
+        (Some(_), false) => bail!(
+            "{}: has \"h\", but policy {} is feed-forward (its card declares no recurrent state)",
+            args.inputs.display(),
+            policy.name()
+        ),
+        (None, true) => bail!(
+            "{}: has no \"h\", but policy {} is recurrent (hidden {})",
+            args.inputs.display(),
+            policy.name(),
+            policy.hidden()
+        ),
+    };
+    if inputs.obs.len() != rows || h_rows.len() != rows {
         bail!(
             "{}: obs has {} rows, h {} and agent {}; they must be equal",
             args.inputs.display(),
             inputs.obs.len(),
-            inputs.h.len(),
+            h_rows.len(),
             rows
         );
     }
     let (d, hd) = (policy.obs_dim(), policy.hidden());
-    for (name, table, len) in [("obs", &inputs.obs, d), ("h", &inputs.h, hd)] {
+    for (name, table, len) in [("obs", &inputs.obs, d), ("h", &h_rows, hd)] {
         if let Some((i, r)) = table.iter().enumerate().find(|(_, r)| r.len() != len) {
             bail!(
                 "{}: {name}[{i}] has {} values, expected {len}",
@@ -220,14 +248,15 @@ fn policy_run(args: PolicyRunArgs) -> Result<()> {
             );
         }
     }
-    let mut heads: [Vec<Vec<f32>>; 4] = Default::default();
+    let n_heads = policy.card().heads.len();
+    let mut heads: Vec<Vec<Vec<f32>>> = vec![Vec::with_capacity(rows); n_heads];
     let mut h_next = Vec::with_capacity(rows);
     let mut greedy = Vec::with_capacity(rows);
     let mut start = 0;
     while start < rows {
         let b = args.batch.min(rows - start);
         let obs: Vec<f32> = inputs.obs[start..start + b].concat();
-        let h: Vec<f32> = inputs.h[start..start + b].concat();
+        let h: Vec<f32> = h_rows[start..start + b].concat();
         let out = policy
             .run(&obs, &h, &inputs.agent[start..start + b], b)
             .with_context(|| format!("rows {start}..{}", start + b))?;
@@ -240,18 +269,27 @@ fn policy_run(args: PolicyRunArgs) -> Result<()> {
         }
         start += b;
     }
-    let [direction, speed, sf, tp] = heads;
-    let v = json!({
+    let mut v = json!({
         "policy": policy.name(),
         "backend": policy.backend_name(),
         "batch": args.batch,
-        "direction": direction,
-        "speed": speed,
-        "sf": sf,
-        "tp": tp,
-        "h_next": h_next,
+        "decoding": policy.decoding(),
         "greedy": greedy,
     });
+    let o = v.as_object_mut().expect("an object");
+    for (head, values) in policy.card().heads.iter().zip(heads) {
+        if o.contains_key(&head.name) {
+            bail!(
+                "policy {}: head `{}` has the name of a field of this output; rename the head",
+                policy.name(),
+                head.name
+            );
+        }
+        o.insert(head.name.clone(), json!(values));
+    }
+    if policy.is_recurrent() {
+        o.insert("h_next".into(), json!(h_next));
+    }
     println!("{}", serde_json::to_string(&v)?);
     Ok(())
 }

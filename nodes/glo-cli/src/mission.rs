@@ -1,4 +1,7 @@
-//! `glo mission`: one mission flown by the node suite over DDS (the README's main job).
+//! `glo mission`: one mission flown by the node suite over DDS (the README's main job), and the
+//! launcher and supervisor it runs the suite and its recorder with (`launch`).
+
+pub mod launch;
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -7,8 +10,9 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use glo_model::{EpisodeSummary, Model};
 use glo_nodes::config::{ConfigFile, GatewayFile, PolicyArg, ScenarioArgs, SuiteFile};
-use glo_nodes::launch::{self, SuiteSpec};
 use glo_policy::BackendChoice;
+
+use launch::{Process, Role, SuiteSpec, Supervisor};
 
 /// The policy `glo mission` flies when none is given.
 pub const SHIPPED_POLICY: &str = "policies/glo_mappo_u2_v50.onnx";
@@ -67,10 +71,12 @@ pub struct MissionArgs {
     /// MAVLink 2 signing key file for both ends (64 hex digits, or a passphrase).
     #[arg(long, value_name = "FILE")]
     mavlink_signing_key: Option<PathBuf>,
-    /// Suite description (default: the shipped launch_scripts/suite.toml).
+    /// Suite description, read at run time (default: the built-in nodes/glo-cli/suite.toml).
     #[arg(long, value_name = "FILE.toml")]
     suite: Option<PathBuf>,
-    /// Where sim_node, association_node and gateway_node are (default: beside `glo`).
+    /// Where sim_node, association_node and gateway_node are; each must be there. By default
+    /// they are looked for beside `glo`, and one that is not there runs inside glo instead
+    /// (as `glo node sim|association|gateway`), so glo alone can fly a mission.
     #[arg(long, value_name = "DIR")]
     bin_dir: Option<PathBuf>,
 }
@@ -91,6 +97,42 @@ fn shipped_policy() -> PathBuf {
         .unwrap_or(here)
 }
 
+/// Starts the recorder of `record` (if any), then runs the suite's `processes` under one
+/// supervisor (see `launch`).
+fn supervise(
+    run_dir: &Path,
+    record: Option<&Path>,
+    config: &Path,
+    processes: &[Process],
+    timeout: Duration,
+) -> Result<String> {
+    let mut sup = Supervisor::new(run_dir)?;
+    if let Some(dir) = record {
+        sup.start(&recorder(dir, config, run_dir)?)?;
+    }
+    sup.run(processes, timeout)
+}
+
+/// The `glo record` process of `--record DIR`: it subscribes to every topic before the suite
+/// starts (ready once it writes `RUN_DIR/recorder.ready`) and closes the bag on SIGINT after
+/// the suite has stopped.
+fn recorder(dir: &Path, config: &Path, run_dir: &Path) -> Result<Process> {
+    let ready = run_dir.join("recorder.ready");
+    let mut args = vec!["record".to_string(), dir.display().to_string()];
+    args.extend(["--config".into(), config.display().to_string()]);
+    args.extend(["--ready-file".into(), ready.display().to_string()]);
+    Ok(Process {
+        name: "recorder".into(),
+        program: std::env::current_exe().context("locating glo")?,
+        args,
+        role: Role::Observer {
+            ready_file: ready,
+            ready_within: Duration::from_secs(30),
+            stop_within: Duration::from_secs(20),
+        },
+    })
+}
+
 fn absolute(p: &Path) -> Result<PathBuf> {
     std::fs::canonicalize(p).with_context(|| format!("{} not found", p.display()))
 }
@@ -99,7 +141,7 @@ fn absolute(p: &Path) -> Result<PathBuf> {
 /// stop every node (and the recorder, which closes its bag) and fail naming the signal; the
 /// temporary run directory is removed after a success or an interruption, kept after a
 /// failure (or always, with --log-dir). If glo is killed outright, the kernel stops the nodes
-/// (see `glo_nodes::launch`).
+/// (see `launch`).
 pub fn mission(args: MissionArgs) -> Result<()> {
     launch::catch_stop_signals();
     let policy = match args.policy.clone() {
@@ -137,7 +179,7 @@ pub fn mission(args: MissionArgs) -> Result<()> {
     let scenario_path = run_dir.join("scenario.toml");
     std::fs::write(&scenario_path, sc.to_toml_string())
         .with_context(|| format!("writing {}", scenario_path.display()))?;
-    let domain_id = glo_nodes::dds::domain_id(args.domain_id)?;
+    let domain_id = glo_ros::dds::domain_id(args.domain_id)?;
     let vehicle = match &args.mavlink {
         Some(url) => {
             let rest = url.strip_prefix("udpin:").with_context(|| {
@@ -177,26 +219,17 @@ pub fn mission(args: MissionArgs) -> Result<()> {
     let config_path = run_dir.join("suite_config.toml");
     std::fs::write(&config_path, toml::to_string(&config)?)
         .with_context(|| format!("writing {}", config_path.display()))?;
-    let spec = match &args.suite {
-        Some(p) => SuiteSpec::parse(
-            &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
-            &p.display().to_string(),
-        )?,
-        None => SuiteSpec::parse(launch::DEFAULT_SUITE, "launch_scripts/suite.toml")?,
-    };
-    let bin_dir = match &args.bin_dir {
-        Some(d) => d.clone(),
-        None => std::env::current_exe()?
-            .parent()
-            .context("the directory of glo")?
-            .to_path_buf(),
+    let spec = SuiteSpec::load(args.suite.as_deref())?;
+    let bins = match &args.bin_dir {
+        Some(d) => launch::Binaries::only_in(d),
+        None => launch::Binaries::beside(&std::env::current_exe().context("locating glo")?)?,
     };
     let mut main_args = Vec::new();
     if let Some(p) = &args.latency_out {
         main_args.push("--latency-out".to_string());
         main_args.push(p.display().to_string());
     }
-    let processes = launch::plan(&spec, &bin_dir, &config_path, model.n_uavs(), &main_args)?;
+    let processes = launch::plan(&spec, &bins, &config_path, model.n_uavs(), &main_args)?;
     tracing::info!(
         uavs = model.n_uavs(),
         eds = model.n_eds(),
@@ -215,27 +248,17 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         }
         e
     };
-    let recorder = match &args.record {
-        Some(dir) => Some(
-            crate::bag_cmds::Recorder::start(dir, &config_path, &run_dir).map_err(interrupted)?,
-        ),
-        None => None,
-    };
-    let outcome = launch::run(
-        &processes,
+    let timeout = Duration::from_secs_f64(args.timeout_s);
+    let main_stdout = supervise(
         &run_dir,
-        Duration::from_secs_f64(args.timeout_s),
-    );
-    let recorded = recorder.map(crate::bag_cmds::Recorder::stop).transpose();
-    let outcome = outcome.map_err(interrupted)?;
-    recorded?;
-    let summary: EpisodeSummary =
-        serde_json::from_str(&outcome.main_stdout).with_context(|| {
-            format!(
-                "the sim node's summary does not parse: {:?}",
-                outcome.main_stdout
-            )
-        })?;
+        args.record.as_deref(),
+        &config_path,
+        &processes,
+        timeout,
+    )
+    .map_err(interrupted)?;
+    let summary: EpisodeSummary = serde_json::from_str(&main_stdout)
+        .with_context(|| format!("the sim node's summary does not parse: {main_stdout:?}"))?;
     if temporary {
         let _ = std::fs::remove_dir_all(&run_dir);
     }

@@ -8,7 +8,7 @@
 use std::sync::Arc;
 
 use crate::action::Action;
-use crate::env::{Env, Model};
+use crate::env::{Env, EpisodeSummary, Model};
 use crate::error::ModelError;
 
 /// A batch of `n` environments of one scenario.
@@ -38,14 +38,9 @@ pub struct BatchEnv {
     pub p_prop_w: Vec<f64>,
     pub collision: Vec<bool>,
     pub d_cs_m: Vec<f64>,
-    /// Summary of each environment's last finished episode (valid once one has finished), n.
-    pub final_ee_mbit_per_j: Vec<f64>,
-    pub final_ee_global_mbit_per_j: Vec<f64>,
-    pub final_reward_sum: Vec<f64>,
-    pub final_associated_mean: Vec<f64>,
-    pub final_ed_tx_power_w: Vec<f64>,
-    pub final_collisions: Vec<u64>,
-    pub final_arrived: Vec<u32>,
+    /// Summary of each environment's last finished episode (valid once one has finished; all
+    /// zero before), n; its `EpisodeSummary::metrics` are what a binding reports.
+    pub finals: Vec<EpisodeSummary>,
     /// Number of episodes each environment has finished.
     pub episodes_done: Vec<u64>,
 }
@@ -75,13 +70,7 @@ impl BatchEnv {
             p_prop_w: vec![0.0; n * u],
             collision: vec![false; n * u],
             d_cs_m: vec![0.0; n * u],
-            final_ee_mbit_per_j: vec![0.0; n],
-            final_ee_global_mbit_per_j: vec![0.0; n],
-            final_reward_sum: vec![0.0; n],
-            final_associated_mean: vec![0.0; n],
-            final_ed_tx_power_w: vec![0.0; n],
-            final_collisions: vec![0; n],
-            final_arrived: vec![0; n],
+            finals: vec![EpisodeSummary::default(); n],
             episodes_done: vec![0; n],
             model,
         };
@@ -219,14 +208,7 @@ impl BatchEnv {
             self.collision[r.clone()].copy_from_slice(&m.collision);
             self.d_cs_m[r].copy_from_slice(&m.d_cs_m);
             if m.done {
-                let s = self.envs[i].summary();
-                self.final_ee_mbit_per_j[i] = s.ee_mbit_per_j;
-                self.final_ee_global_mbit_per_j[i] = s.ee_global_mbit_per_j;
-                self.final_reward_sum[i] = s.reward_sum;
-                self.final_associated_mean[i] = s.associated_mean;
-                self.final_ed_tx_power_w[i] = s.ed_tx_power_w;
-                self.final_collisions[i] = s.collisions;
-                self.final_arrived[i] = s.arrived as u32;
+                self.finals[i] = self.envs[i].summary();
                 self.episodes_done[i] += 1;
                 self.envs[i].reset();
             }

@@ -163,15 +163,15 @@ impl GainMatrix {
         }
     }
 
-    /// G_{u,v} linear, 10^(G_dB / 10).
+    /// G_{u,v} linear: `gain_from_path_loss` of L = -G_dB, that is 10^(G_dB / 10).
     #[inline]
     pub fn get(&self, u: usize, v: usize) -> f64 {
-        db_to_linear(self.db[u * self.n_eds + v])
+        gain_from_path_loss(-self.db[u * self.n_eds + v])
     }
 
-    /// The whole matrix linear, row-major.
+    /// The whole matrix linear, row-major (each entry as `get`).
     pub fn linear(&self) -> Vec<f64> {
-        self.db.iter().map(|&d| db_to_linear(d)).collect()
+        self.db.iter().map(|&d| gain_from_path_loss(-d)).collect()
     }
 
     /// G_{u,v} in dB.

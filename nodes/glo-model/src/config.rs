@@ -170,6 +170,23 @@ pub struct LoraCfg {
     pub p_circuit_w: f64,
 }
 
+/// How far, in dBm, a transmit power may lie from an entry of `lora.tp_dbm` and still be that
+/// entry: absorbs the rounding of a dBm value that crossed a text or wire format, far below any
+/// step a TP table has.
+pub const TP_DBM_TOLERANCE: f64 = 1e-9;
+
+/// Index of the spreading factor `sf` in the table `spreading_factors` (exact match), or `None`.
+pub fn sf_index(spreading_factors: &[u8], sf: u8) -> Option<usize> {
+    spreading_factors.iter().position(|&s| s == sf)
+}
+
+/// Index of the first entry of `tp_dbm` within [`TP_DBM_TOLERANCE`] of `tp` dBm, or `None`.
+pub fn tp_index(tp_dbm: &[f64], tp: f64) -> Option<usize> {
+    tp_dbm
+        .iter()
+        .position(|&p| (p - tp).abs() <= TP_DBM_TOLERANCE)
+}
+
 /// Rotary-wing propulsion power (eq. 24, Zeng, Xu, Zhang 2019, Table I; reading 7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -607,6 +624,21 @@ pub fn preset(name: &str) -> Result<&'static [&'static str], ConfigError> {
         })
 }
 
+/// The overrides of a named ablation (`ABLATIONS`, Sec. VII-D), or an error listing the names.
+pub fn ablation(name: &str) -> Result<&'static [&'static str], ConfigError> {
+    ABLATIONS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, keys)| *keys)
+        .ok_or_else(|| {
+            let names: Vec<_> = ABLATIONS.iter().map(|(n, _)| *n).collect();
+            ConfigError::invalid(
+                "ablation",
+                format!("unknown ablation `{name}` ({})", names.join(", ")),
+            )
+        })
+}
+
 impl Scenario {
     /// Checks the keys of the observation and reward extensions (readings 16, 17).
     fn validate_extensions(&self) -> Result<(), ConfigError> {
@@ -680,6 +712,27 @@ impl Scenario {
         })?;
         sc.validate().map_err(|e| e.with_origin(origin))?;
         Ok(sc)
+    }
+
+    /// Parses a scenario from any serde value of the TOML's shape (e.g. the JSON object a model
+    /// card stores) over the defaults, exactly as `from_toml_str` parses its TOML text; a value
+    /// TOML cannot hold (a JSON `null`, an integer beyond i64) is an error naming `origin`.
+    pub fn from_value<T: Serialize + ?Sized>(
+        value: &T,
+        origin: &str,
+    ) -> Result<Scenario, ConfigError> {
+        let parse_error = |message: String| {
+            ConfigError::Parse {
+                message,
+                origin: String::new(),
+            }
+            .with_origin(origin)
+        };
+        let table = toml::Table::try_from(value)
+            .map_err(|e| parse_error(format!("not a scenario table: {e}")))?;
+        let text = toml::to_string(&table)
+            .map_err(|e| parse_error(format!("not a scenario table: {e}")))?;
+        Scenario::from_toml_str(&text, origin)
     }
 
     /// Applies `key=value` overrides (dotted keys, TOML values; bare words are strings).
@@ -950,7 +1003,7 @@ impl Scenario {
         nonneg("propulsion.rotor_area_m2", pr.rotor_area_m2)?;
         pos("propulsion.kappa", pr.kappa)?;
         pos("propulsion.p_max_w", pr.p_max_w)?;
-        let hover = crate::propulsion::power(pr, 0.0);
+        let hover = crate::propulsion::hover_power(pr);
         if pr.p_max_w < hover {
             return Err(ConfigError::invalid(
                 "propulsion.p_max_w",
@@ -973,7 +1026,7 @@ impl Scenario {
         finite("reward.w_collision", rw.w_collision)?;
         finite("reward.w_distance", rw.w_distance)?;
         finite("reward.w_terminal", rw.w_terminal)?;
-        if !lo.spreading_factors.contains(&self.ablation.fixed_sf) {
+        if sf_index(&lo.spreading_factors, self.ablation.fixed_sf).is_none() {
             return Err(ConfigError::invalid(
                 "ablation.fixed_sf",
                 format!(
@@ -982,7 +1035,7 @@ impl Scenario {
                 ),
             ));
         }
-        if !lo.tp_dbm.contains(&self.ablation.fixed_tp_dbm) {
+        if tp_index(&lo.tp_dbm, self.ablation.fixed_tp_dbm).is_none() {
             return Err(ConfigError::invalid(
                 "ablation.fixed_tp_dbm",
                 format!(

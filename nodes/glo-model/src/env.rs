@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::action::{Action, ActionSpace};
 use crate::association::{Associator, UNASSOCIATED};
 use crate::channel::GainMatrix;
-use crate::config::{AssociationScheme, EeObjective, Scenario};
+use crate::config::{sf_index, tp_index, AssociationScheme, EeObjective, Scenario};
 use crate::energy;
 use crate::error::{ConfigError, ModelError};
 use crate::lora::{LinkMetrics, LinkParams};
@@ -106,17 +106,11 @@ impl Model {
         };
         let fixed_sf_idx = index_of(
             "ablation.fixed_sf",
-            sc.lora
-                .spreading_factors
-                .iter()
-                .position(|&s| s == sc.ablation.fixed_sf),
+            sf_index(&sc.lora.spreading_factors, sc.ablation.fixed_sf),
         )?;
         let fixed_tp_idx = index_of(
             "ablation.fixed_tp_dbm",
-            sc.lora
-                .tp_dbm
-                .iter()
-                .position(|&p| p == sc.ablation.fixed_tp_dbm),
+            tp_index(&sc.lora.tp_dbm, sc.ablation.fixed_tp_dbm),
         )?;
         let mobility = Mobility::new(sc);
         let starts = start_positions(sc);
@@ -293,6 +287,72 @@ pub struct EpisodeSummary {
     pub steps: usize,
 }
 
+/// The value of one episode metric: a real number, or a count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MetricValue {
+    Real(f64),
+    Count(u64),
+}
+
+/// One figure of a finished episode that every consumer reports (training logs, evaluation,
+/// the Python bindings' `final_*` entries).
+#[derive(Debug, Clone, Copy)]
+pub struct EpisodeMetric {
+    /// The metric's name (a field of `EpisodeSummary`, and of `glo episode --json`).
+    pub name: &'static str,
+    /// Its unit and meaning, one line.
+    pub doc: &'static str,
+    /// Reads it from a finished episode's summary.
+    pub get: fn(&EpisodeSummary) -> MetricValue,
+}
+
+/// The episode metrics, in the order they are reported: the one list every binding and logger
+/// derives its names from.
+pub const EPISODE_METRICS: &[EpisodeMetric] = &[
+    EpisodeMetric {
+        name: "ee_mbit_per_j",
+        doc: "Mbit/J: time average of sum_u lambda_u zeta_u[t] (the headline)",
+        get: |s| MetricValue::Real(s.ee_mbit_per_j),
+    },
+    EpisodeMetric {
+        name: "ee_global_mbit_per_j",
+        doc: "Mbit/J: total decoded bits over total ED energy",
+        get: |s| MetricValue::Real(s.ee_global_mbit_per_j),
+    },
+    EpisodeMetric {
+        name: "reward_sum",
+        doc: "sum over time of the team reward r[t]",
+        get: |s| MetricValue::Real(s.reward_sum),
+    },
+    EpisodeMetric {
+        name: "associated_mean",
+        doc: "EDs: time average of the number of associated EDs (all UAVs)",
+        get: |s| MetricValue::Real(s.associated_mean),
+    },
+    EpisodeMetric {
+        name: "ed_tx_power_w",
+        doc: "W: time average of the total transmit power of associated EDs",
+        get: |s| MetricValue::Real(s.ed_tx_power_w),
+    },
+    EpisodeMetric {
+        name: "collisions",
+        doc: "UAV-steps: number of (UAV, step) safety-distance violations",
+        get: |s| MetricValue::Count(s.collisions),
+    },
+    EpisodeMetric {
+        name: "arrived",
+        doc: "UAVs: within the arrival radius of the CS at t = T",
+        get: |s| MetricValue::Count(s.arrived as u64),
+    },
+];
+
+impl EpisodeSummary {
+    /// The `EPISODE_METRICS` of this episode, in that order, as (name, value) pairs.
+    pub fn metrics(&self) -> impl Iterator<Item = (&'static str, MetricValue)> + '_ {
+        EPISODE_METRICS.iter().map(move |m| (m.name, (m.get)(self)))
+    }
+}
+
 /// Running sums behind an `EpisodeSummary`.
 #[derive(Debug, Clone, Default, PartialEq)]
 struct SummaryAcc {
@@ -410,7 +470,7 @@ impl Env {
         self.episode = episode;
         self.t = 0;
         self.pos.copy_from_slice(&m.starts);
-        let hover = m.mobility.power_w[0];
+        let hover = crate::propulsion::hover_power(&m.scenario.propulsion);
         self.p_prop.iter_mut().for_each(|p| *p = hover);
         self.associator.reset(episode);
         for (k, r) in self.noise_rngs.iter_mut().enumerate() {

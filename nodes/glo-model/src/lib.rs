@@ -29,6 +29,8 @@ pub use nalgebra;
 pub use action::{Action, ActionSpace};
 pub use batch::BatchEnv;
 pub use config::Scenario;
-pub use env::{Env, EpisodeSummary, Model, StepMetrics};
+pub use env::{
+    Env, EpisodeMetric, EpisodeSummary, MetricValue, Model, StepMetrics, EPISODE_METRICS,
+};
 pub use error::{ConfigError, ModelError};
 pub use policy::{AgentPolicy, BuiltinPolicy};

@@ -14,7 +14,7 @@ use glo_model::association::{self, UNASSOCIATED};
 use glo_model::channel::GainMatrix;
 use glo_model::config::{AssociationCfg, AssociationScheme, ChannelCfg, DistanceKind};
 use glo_model::mobility;
-use glo_model::{Action, BatchEnv, Env, Model, Scenario, StepMetrics};
+use glo_model::{Action, BatchEnv, Env, Model, Scenario, StepMetrics, EPISODE_METRICS};
 use nalgebra::Vector2;
 use proptest::prelude::*;
 use proptest::test_runner::Config;
@@ -825,19 +825,9 @@ proptest! {
                 if s.done {
                     boundaries += 1;
                     let sum = e.summary();
-                    prop_assert_eq!(multi.final_ee_mbit_per_j[i].to_bits(), sum.ee_mbit_per_j.to_bits());
-                    prop_assert_eq!(
-                        multi.final_ee_global_mbit_per_j[i].to_bits(),
-                        sum.ee_global_mbit_per_j.to_bits()
-                    );
-                    prop_assert_eq!(multi.final_reward_sum[i].to_bits(), sum.reward_sum.to_bits());
-                    prop_assert_eq!(
-                        multi.final_associated_mean[i].to_bits(),
-                        sum.associated_mean.to_bits()
-                    );
-                    prop_assert_eq!(multi.final_ed_tx_power_w[i].to_bits(), sum.ed_tx_power_w.to_bits());
-                    prop_assert_eq!(multi.final_collisions[i], sum.collisions);
-                    prop_assert_eq!(multi.final_arrived[i] as usize, sum.arrived);
+                    // Every field, bit for bit (Debug prints f64 exactly), and so every metric.
+                    prop_assert_eq!(format!("{:?}", multi.finals[i]), format!("{sum:?}"));
+                    prop_assert_eq!(multi.finals[i].metrics().count(), EPISODE_METRICS.len());
                     e.reset();
                 }
                 let be = &multi.envs()[i];
@@ -904,4 +894,128 @@ fn every_valid_seed_serialises() {
         let err = sc.validate().expect_err("seed beyond i64::MAX").to_string();
         assert!(err.contains("`seed`"), "{err}");
     }
+}
+
+/// The SF/TP lookups: SF exact, TP within `TP_DBM_TOLERANCE` dBm, `None` outside the table; the
+/// ablation's fixed values are checked with the same lookups.
+#[test]
+fn sf_tp_lookups() {
+    use glo_model::config::{sf_index, tp_index, TP_DBM_TOLERANCE};
+    let sc = Scenario::default();
+    let (sfs, tps) = (&sc.lora.spreading_factors, &sc.lora.tp_dbm);
+    for (i, &s) in sfs.iter().enumerate() {
+        assert_eq!(sf_index(sfs, s), Some(i));
+    }
+    assert_eq!(sf_index(sfs, 6), None);
+    assert_eq!(sf_index(sfs, 13), None);
+    for (i, &p) in tps.iter().enumerate() {
+        assert_eq!(tp_index(tps, p), Some(i));
+        assert_eq!(tp_index(tps, p + 0.5 * TP_DBM_TOLERANCE), Some(i));
+        assert_eq!(tp_index(tps, p - 0.5 * TP_DBM_TOLERANCE), Some(i));
+        assert_eq!(tp_index(tps, p + 1e-6), None);
+    }
+    assert_eq!(tp_index(tps, f64::NAN), None);
+    assert_eq!(tp_index(tps, 3.0), None);
+    let mut bad = Scenario::default();
+    bad.ablation.fixed_tp_dbm = 8.0 + 1e-6;
+    let err = bad.validate().expect_err("8 + 1e-6 dBm").to_string();
+    assert!(err.contains("ablation.fixed_tp_dbm"), "{err}");
+    let mut near = Scenario::default();
+    near.ablation.fixed_tp_dbm = 8.0 + 0.5 * TP_DBM_TOLERANCE;
+    let m = Model::new(near).expect("within the tolerance");
+    assert_eq!(m.fixed_tp_idx, 2);
+}
+
+/// Each episode metric reads the `EpisodeSummary` field of its name (checked through the
+/// summary's serialised form, so the table and the struct cannot drift apart), and the names
+/// are distinct.
+#[test]
+fn episode_metrics_name_their_fields() {
+    use glo_model::{EpisodeSummary, MetricValue};
+    let sum = EpisodeSummary {
+        ee_mbit_per_j: 1.5,
+        ee_sys_sum_bit_per_j: 2.5,
+        ee_global_mbit_per_j: 3.5,
+        ed_tx_power_w: 4.5,
+        associated_mean: 5.5,
+        decoded_mean: 6.5,
+        associated_mean_per_uav: vec![7.5],
+        reward_sum: 8.5,
+        collisions: 9,
+        arrived: 10,
+        steps: 11,
+    };
+    let table = toml::Table::try_from(&sum).expect("a summary serialises");
+    let mut names: Vec<&str> = Vec::new();
+    for (name, v) in sum.metrics() {
+        let field = table
+            .get(name)
+            .unwrap_or_else(|| panic!("{name}: no such field"));
+        match v {
+            MetricValue::Real(x) => assert_eq!(field.as_float(), Some(x), "{name}"),
+            MetricValue::Count(n) => assert_eq!(field.as_integer(), Some(n as i64), "{name}"),
+        }
+        assert!(!names.contains(&name), "{name} twice");
+        names.push(name);
+    }
+    assert_eq!(names.len(), EPISODE_METRICS.len());
+}
+
+/// The environment computes through the tested one-line functions: its UAVs start at
+/// `propulsion::hover_power` (bit for bit), and each linear gain it uses is
+/// `channel::gain_from_path_loss` of `channel::path_loss_db` at that UAV-ED distance.
+#[test]
+fn env_uses_hover_power_and_gain_from_path_loss() {
+    use glo_model::{channel, propulsion};
+    let model = Arc::new(Model::new(Scenario::default()).expect("default scenario"));
+    let mut env = Env::new(Arc::clone(&model), 0);
+    env.reset_to(0);
+    let hover = propulsion::hover_power(&model.scenario.propulsion);
+    assert_eq!(hover.to_bits(), model.mobility.power_w[0].to_bits());
+    for &p in env.propulsion_power() {
+        assert_eq!(p.to_bits(), hover.to_bits());
+    }
+    let h = model.scenario.uav.altitude_m;
+    let g = env.gains();
+    for (u, q) in env.positions().iter().enumerate() {
+        for (v, e) in model.eds.iter().enumerate() {
+            let want = channel::gain_from_path_loss(channel::path_loss_db(
+                &model.scenario.channel,
+                h,
+                (q - e).norm(),
+            ));
+            let got = g.get(u, v);
+            assert!(
+                (got - want).abs() <= 1e-12 * want,
+                "G[{u},{v}] = {got:e}, want {want:e}"
+            );
+        }
+    }
+}
+
+/// `Scenario::from_value` reads any serde value of the TOML's shape (here the scenario's own
+/// table, and a partial map) as `from_toml_str` reads the text, and refuses what TOML cannot
+/// hold (a unit, as a JSON `null` serialises), naming the origin.
+#[test]
+fn scenario_from_value() {
+    use std::collections::BTreeMap;
+    let mut sc = Scenario {
+        seed: 77,
+        ..Scenario::default()
+    };
+    sc.lora.tp_dbm = vec![2.0, 8.0, 14.0];
+    let back = Scenario::from_value(&sc.to_table(), "the table").expect("its own table");
+    assert_eq!(back, sc);
+    let partial: BTreeMap<&str, u64> = [("seed", 5)].into();
+    assert_eq!(Scenario::from_value(&partial, "seed only").unwrap().seed, 5);
+    let null: BTreeMap<&str, ()> = [("seed", ())].into();
+    let err = Scenario::from_value(&null, "a card")
+        .expect_err("a null")
+        .to_string();
+    assert!(err.contains("a card"), "{err}");
+    let unknown: BTreeMap<&str, u64> = [("sede", 5)].into();
+    let err = Scenario::from_value(&unknown, "a card")
+        .expect_err("unknown key")
+        .to_string();
+    assert!(err.contains("sede") && err.contains("a card"), "{err}");
 }

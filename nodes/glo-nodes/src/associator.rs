@@ -17,8 +17,8 @@ use glo_msgs::geometry_msgs::PoseStamped;
 use glo_msgs::glo_msgs::{AssociatedEds, Association, EdPositions, GainMatrix};
 use ros2_client::Node;
 
-use crate::topics::Topics;
-use crate::{dds, qos, wire};
+use glo_ros::topics::Topics;
+use glo_ros::{dds, wire};
 
 enum Incoming {
     Eds(EdPositions),
@@ -207,23 +207,15 @@ impl AssociationState {
 /// Runs the association node on `node` until SIGINT/SIGTERM.
 pub async fn run(model: Arc<Model>, topics: &Topics, node: &mut Node) -> Result<()> {
     let n = model.n_uavs();
-    let eds_sub = dds::subscription::<EdPositions>(node, &topics.eds(), &qos::latched())?;
-    let gains_sub =
-        dds::subscription::<GainMatrix>(node, &topics.gains(), &qos::step(model.steps()))?;
+    let eds_sub = dds::subscription(node, &topics.eds())?;
+    let gains_sub = dds::subscription(node, &topics.gains())?;
     let pose_subs = (0..n)
-        .map(|u| dds::subscription::<PoseStamped>(node, &topics.pose(u), &qos::step(model.steps())))
-        .collect::<Result<Vec<_>>>()?;
-    let assoc_pub =
-        dds::publisher::<Association>(node, &topics.association(), &qos::step(model.steps()))?;
+        .map(|u| dds::subscription(node, &topics.pose(u)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let assoc_pub = dds::publisher(node, &topics.association())?;
     let cell_pubs = (0..n)
-        .map(|u| {
-            dds::publisher::<AssociatedEds>(
-                node,
-                &topics.associated_eds(u),
-                &qos::step(model.steps()),
-            )
-        })
-        .collect::<Result<Vec<_>>>()?;
+        .map(|u| dds::publisher(node, &topics.associated_eds(u)))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
         Box::pin(eds_sub.async_stream().map(|r| match r {
             Ok((m, _)) => Incoming::Eds(m),

@@ -19,9 +19,8 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Args;
-use glo_model::config::ABLATIONS;
 use glo_model::{BuiltinPolicy, Scenario};
 use glo_policy::BackendChoice;
 use serde::{Deserialize, Serialize};
@@ -102,30 +101,10 @@ pub struct ScenarioArgs {
 
 /// The training scenario recorded in a policy's model card.
 pub fn card_scenario(onnx: &Path) -> Result<Scenario> {
-    fn to_toml(v: &serde_json::Value) -> Option<toml::Value> {
-        Some(match v {
-            serde_json::Value::Bool(b) => toml::Value::Boolean(*b),
-            serde_json::Value::Number(n) => match n.as_i64() {
-                Some(i) => toml::Value::Integer(i),
-                None => toml::Value::Float(n.as_f64()?),
-            },
-            serde_json::Value::String(s) => toml::Value::String(s.clone()),
-            serde_json::Value::Array(a) => {
-                toml::Value::Array(a.iter().map(to_toml).collect::<Option<_>>()?)
-            }
-            serde_json::Value::Object(o) => toml::Value::Table(
-                o.iter()
-                    .map(|(k, v)| Some((k.clone(), to_toml(v)?)))
-                    .collect::<Option<_>>()?,
-            ),
-            serde_json::Value::Null => return None,
-        })
-    }
     let path = glo_policy::card_path(onnx);
     let card = glo_policy::ModelCard::read(&path)?;
     let origin = format!("the training scenario of {}", path.display());
-    let table = to_toml(&card.scenario).with_context(|| format!("{origin} has a null value"))?;
-    Ok(Scenario::from_toml_str(&toml::to_string(&table)?, &origin)?)
+    Ok(Scenario::from_value(&card.scenario, &origin)?)
 }
 
 impl ScenarioArgs {
@@ -176,11 +155,11 @@ impl ScenarioArgs {
             );
         }
         for name in &self.ablation {
-            let Some((_, keys)) = ABLATIONS.iter().find(|(n, _)| n == name) else {
-                let names: Vec<_> = ABLATIONS.iter().map(|(n, _)| *n).collect();
-                bail!("unknown ablation `{name}` (one of {})", names.join(", "));
-            };
-            sets.extend(keys.iter().map(|k| k.to_string()));
+            sets.extend(
+                glo_model::config::ablation(name)?
+                    .iter()
+                    .map(|k| k.to_string()),
+            );
         }
         sets.extend(self.sets.iter().cloned());
         if !sets.is_empty() {

@@ -2,9 +2,10 @@
 //! can observe at step t (its pose and status, its associated EDs' positions and gains, the
 //! other UAVs' poses, of which the observation keeps those within the sensing radius), builds
 //! o_N[t] with the model's observation builder (`ObservationLayout::write`, the code training
-//! uses), asks its policy (the ONNX actor with its GRU state, or a built-in one) for an action,
-//! applies the model's return-to-home failsafe, and publishes the move's end point as its
-//! setpoint and the action's SF and TP as the LoRa configuration of its EDs.
+//! uses), asks its policy (an exported ONNX policy, factorised or flat, keeping its recurrent
+//! state if it has one; or a built-in one) for an action, applies the model's return-to-home
+//! failsafe, and publishes the move's end point as its setpoint and the action's SF and TP as
+//! the LoRa configuration of its EDs.
 
 use std::collections::BTreeMap;
 use std::pin::Pin;
@@ -20,8 +21,8 @@ use glo_msgs::glo_msgs::{AssociatedEds, LoraConfig, UavStatus};
 use rand_chacha::ChaCha8Rng;
 use ros2_client::Node;
 
-use crate::topics::Topics;
-use crate::{dds, qos, wire};
+use glo_ros::topics::Topics;
+use glo_ros::{dds, wire};
 
 /// Why an input was refused.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -278,19 +279,12 @@ pub async fn run(
     let dt = model.scenario.dt();
     let h = model.scenario.uav.altitude_m;
     let pose_subs = (0..n)
-        .map(|w| dds::subscription::<PoseStamped>(node, &topics.pose(w), &qos::step(model.steps())))
-        .collect::<Result<Vec<_>>>()?;
-    let status_sub =
-        dds::subscription::<UavStatus>(node, &topics.status(uav), &qos::step(model.steps()))?;
-    let cell_sub = dds::subscription::<AssociatedEds>(
-        node,
-        &topics.associated_eds(uav),
-        &qos::step(model.steps()),
-    )?;
-    let sp_pub =
-        dds::publisher::<PoseStamped>(node, &topics.setpoint(uav), &qos::step(model.steps()))?;
-    let lora_pub =
-        dds::publisher::<LoraConfig>(node, &topics.lora_config(uav), &qos::step(model.steps()))?;
+        .map(|w| dds::subscription(node, &topics.pose(w)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let status_sub = dds::subscription(node, &topics.status(uav))?;
+    let cell_sub = dds::subscription(node, &topics.associated_eds(uav))?;
+    let sp_pub = dds::publisher(node, &topics.setpoint(uav))?;
+    let lora_pub = dds::publisher(node, &topics.lora_config(uav))?;
     let mut streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
         Box::pin(status_sub.async_stream().map(|r| match r {
             Ok((m, _)) => Incoming::Status(m),

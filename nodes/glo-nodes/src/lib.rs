@@ -1,20 +1,20 @@
 //! The GLo ROS 2 node suite over RustDDS (ros2-client): the sim, association and gateway nodes
-//! as libraries (the binaries only parse flags and call `run`), and the launcher of `glo mission`.
+//! as libraries. Their command lines are library functions too (`cli`): the binaries are
+//! one-line wrappers, and `glo node sim|association|gateway` runs the same code inside `glo`.
 //!
 //! Every equation comes from `glo-model`: the sim node steps the model's `Env`, the association
 //! node runs the model's `Associator`, the gateway builds its observation with the model's
-//! `ObservationLayout::write` and flies the model's moves.
+//! `ObservationLayout::write` and flies the model's moves. The ROS plumbing (topic table, QoS,
+//! DDS, wire conversions, logging) is `glo-ros`'s; its modules are re-exported here under their
+//! old paths.
 
 pub mod associator;
+pub mod cli;
 pub mod companion;
 pub mod config;
-pub mod dds;
 pub mod gateway;
-pub mod launch;
-pub mod logging;
 pub mod mavlink_link;
-pub mod qos;
 pub mod sim;
-pub mod topics;
 pub mod vehicle;
-pub mod wire;
+
+pub use glo_ros::{dds, logging, qos, topics, wire};

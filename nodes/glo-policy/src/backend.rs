@@ -3,39 +3,106 @@
 
 use std::path::{Path, PathBuf};
 
+use glo_model::{Action, ActionSpace};
+
+use crate::card::Decoding;
 use crate::error::PolicyError;
 
-/// The outputs of one batch, row-major: `logits[k]` is `[batch, nvec[k]]` for the components
-/// direction, speed, SF, TP; `h_next` is `[batch, hidden]`.
+/// The outputs of one batch, row-major: head `k` is `[batch, head_len(k)]` (the card's heads, in
+/// its order); the next recurrent state is `[batch, hidden]` (empty for a feed-forward policy).
+/// Built by [`crate::OnnxPolicy::run`], which has checked every size, so decoding never fails.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outputs {
-    pub batch: usize,
-    pub nvec: [usize; 4],
-    pub hidden: usize,
-    pub logits: [Vec<f32>; 4],
-    pub h_next: Vec<f32>,
+    batch: usize,
+    sizes: Vec<usize>,
+    logits: Vec<Vec<f32>>,
+    hidden: usize,
+    h_next: Vec<f32>,
+    decoding: Decoding,
+    space: ActionSpace,
 }
 
 impl Outputs {
-    /// The logits of component `k` (0 direction, 1 speed, 2 SF, 3 TP) for row `row`.
+    /// Outputs of `batch` rows; `logits[k]` must hold `batch * sizes[k]` values and `h_next`
+    /// `batch * hidden`, and the heads must be those `decoding` reads for `space` (the caller,
+    /// [`crate::OnnxPolicy::run`], checks them).
+    pub(crate) fn new(
+        batch: usize,
+        sizes: Vec<usize>,
+        logits: Vec<Vec<f32>>,
+        hidden: usize,
+        h_next: Vec<f32>,
+        decoding: Decoding,
+        space: ActionSpace,
+    ) -> Outputs {
+        debug_assert_eq!(sizes.len(), logits.len());
+        Outputs {
+            batch,
+            sizes,
+            logits,
+            hidden,
+            h_next,
+            decoding,
+            space,
+        }
+    }
+
+    /// Rows in the batch.
+    pub fn batch(&self) -> usize {
+        self.batch
+    }
+
+    /// Number of heads.
+    pub fn n_heads(&self) -> usize {
+        self.sizes.len()
+    }
+
+    /// Length of head `k` per row.
+    pub fn head_len(&self, k: usize) -> usize {
+        self.sizes[k]
+    }
+
+    /// Length of the recurrent state per row (0: feed-forward).
+    pub fn hidden(&self) -> usize {
+        self.hidden
+    }
+
+    /// The values of head `k` (in the card's order) for row `row`.
     pub fn row_logits(&self, k: usize, row: usize) -> &[f32] {
-        let n = self.nvec[k];
+        let n = self.sizes[k];
         &self.logits[k][row * n..(row + 1) * n]
     }
 
-    /// The next hidden state of row `row`.
+    /// The next recurrent state of row `row` (empty for a feed-forward policy).
     pub fn row_h_next(&self, row: usize) -> &[f32] {
         &self.h_next[row * self.hidden..(row + 1) * self.hidden]
     }
 
-    /// Greedy decoding of row `row`: the argmax of each logit vector (ties: the lowest index),
-    /// as [direction, speed, SF, TP] indices.
+    /// Greedy decoding of row `row` as [direction, speed, SF, TP] indices: the argmax of each
+    /// head (`factorised_argmax`) or the argmax of the one head decoded by
+    /// [`ActionSpace::unflatten`] (`flat_argmax`); ties take the lowest index.
     pub fn greedy(&self, row: usize) -> [usize; 4] {
-        let mut a = [0; 4];
-        for (k, slot) in a.iter_mut().enumerate() {
-            *slot = argmax(self.row_logits(k, row));
+        let a = self.action(row);
+        [a.direction, a.speed, a.sf, a.tp]
+    }
+
+    /// [`Outputs::greedy`] as an [`Action`].
+    pub fn action(&self, row: usize) -> Action {
+        match self.decoding {
+            Decoding::FactorisedArgmax => {
+                let k = |i: usize| argmax(self.row_logits(i, row));
+                Action {
+                    direction: k(0),
+                    speed: k(1),
+                    sf: k(2),
+                    tp: k(3),
+                }
+            }
+            Decoding::FlatArgmax => self
+                .space
+                .unflatten(0, argmax(self.row_logits(0, row)))
+                .expect("the flat head has flat_len values (checked by the card and run)"),
         }
-        a
     }
 
     /// Whether every value is finite.
@@ -58,21 +125,23 @@ pub fn argmax(v: &[f32]) -> usize {
     best
 }
 
-/// An ONNX actor file ready to run. Implementations check the file's interface when they load
-/// it; `run` takes validated, correctly sized inputs and returns the raw outputs, whose sizes
+/// An ONNX policy file ready to run. Implementations check the file's interface against the
+/// card's (its heads, and the recurrent state if the card declares one) when they load it;
+/// `run_raw` takes validated, correctly sized inputs and returns the raw outputs, whose sizes
 /// the caller checks.
 pub trait Backend: Send + Sync {
     /// `ort` or `tract`.
     fn name(&self) -> &'static str;
-    /// Runs one batch: `obs` `[batch, obs_dim]`, `h` `[batch, hidden]`, `agent` `[batch]`;
-    /// returns the five outputs in the order direction, speed, sf, tp, h_next, flattened.
+    /// Runs one batch: `obs` `[batch, obs_dim]`, `h` `[batch, hidden]` (empty, and not fed,
+    /// for a feed-forward policy), `agent` `[batch]`; returns the card's outputs in its order,
+    /// flattened: every head, then `h_next` for a recurrent policy.
     fn run_raw(
         &self,
         obs: &[f32],
         h: &[f32],
         agent: &[i64],
         batch: usize,
-    ) -> Result<[Vec<f32>; 5], PolicyError>;
+    ) -> Result<Vec<Vec<f32>>, PolicyError>;
 }
 
 /// Which backend to use.

@@ -1,12 +1,20 @@
 //! The model card `NAME.json` beside an exported policy `NAME.onnx` (written by
 //! `policies/glo_train/export.py`), and its check against the scenario it is asked to fly.
+//!
+//! Version 2 (what this build writes) declares the policy's output heads (`heads: [{name, n}]`),
+//! how an action is decoded from them (`decoding`: [`Decoding::FactorisedArgmax`], one head per
+//! action component, or [`Decoding::FlatArgmax`], one head over the flat joint index of
+//! [`ActionSpace::flatten`]) and whether the policy carries a recurrent state (`recurrent:
+//! {hidden: H}`, or `null` for a feed-forward policy). Version-1 cards (four factorised heads and a
+//! GRU state of `hidden` values, the first learner's cards) are read and upgraded to that form.
 
 use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
+use glo_model::action::ACTION_COMPONENTS;
 use glo_model::observation::Field;
-use glo_model::Model;
+use glo_model::{ActionSpace, Model};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use sha2::{Digest, Sha256};
@@ -15,10 +23,22 @@ use crate::error::{Difference, PolicyError};
 
 /// `format` of a GLo model card.
 pub const CARD_FORMAT: &str = "glo-policy";
-/// The card `format_version` this build reads.
-pub const CARD_VERSION: u32 = 1;
-/// The logit outputs, in action-component order (direction, speed, SF, TP).
-pub const HEADS: [&str; 4] = ["direction", "speed", "sf", "tp"];
+/// The card `format_version` this build writes.
+pub const CARD_VERSION: u32 = 2;
+/// The card `format_version`s this build reads (1 is upgraded on read).
+pub const CARD_VERSIONS: [u32; 2] = [1, 2];
+/// The heads of a factorised policy, in action-component order (direction, speed, SF, TP).
+pub const HEADS: [&str; 4] = ACTION_COMPONENTS;
+/// The conventional name of a flat policy's single head (any name not reserved is accepted).
+pub const FLAT_HEAD: &str = "q";
+/// The observation input `[batch, obs_dim]` (f32).
+pub const OBS_INPUT: &str = "obs";
+/// The recurrent-state input `[batch, hidden]` (f32) of a recurrent policy.
+pub const STATE_INPUT: &str = "h";
+/// The UAV-index input `[batch]` (i64).
+pub const AGENT_INPUT: &str = "agent";
+/// The next recurrent state `[batch, hidden]` (f32) of a recurrent policy.
+pub const STATE_OUTPUT: &str = "h_next";
 /// Tolerance on the real-valued action tables (degrees, m/s, dBm).
 pub const TABLE_TOLERANCE: f64 = 1e-9;
 
@@ -39,7 +59,8 @@ impl std::fmt::Display for Dim {
     }
 }
 
-/// The `onnx` section: the file, its hash and its interface.
+/// The `onnx` section: the file, its hash and its interface (every input and output with its
+/// shape, `"batch"` first).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OnnxSection {
     pub file: String,
@@ -47,8 +68,92 @@ pub struct OnnxSection {
     pub opset: u32,
     pub inputs: BTreeMap<String, Vec<Dim>>,
     pub outputs: BTreeMap<String, Vec<Dim>>,
-    #[serde(default)]
-    pub decoding: String,
+}
+
+/// One declared output head: its ONNX output name and its length (logits or Q-values per row).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Head {
+    pub name: String,
+    pub n: usize,
+}
+
+impl Head {
+    /// A head named `name` of `n` values.
+    pub fn new(name: &str, n: usize) -> Head {
+        Head {
+            name: name.into(),
+            n,
+        }
+    }
+}
+
+/// How an action is decoded from the heads (greedy: ties go to the lowest index).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Decoding {
+    /// Four heads in action-component order (direction, speed, SF, TP); the argmax of each is
+    /// that component's index.
+    FactorisedArgmax,
+    /// One head over the flat joint index (row-major over [direction, speed, SF, TP], TP
+    /// fastest: [`ActionSpace::flatten`]); its argmax is decoded by [`ActionSpace::unflatten`].
+    FlatArgmax,
+}
+
+impl Decoding {
+    /// Every decoding this build knows.
+    pub const ALL: [Decoding; 2] = [Decoding::FactorisedArgmax, Decoding::FlatArgmax];
+
+    /// The card's name of the decoding.
+    pub fn name(self) -> &'static str {
+        match self {
+            Decoding::FactorisedArgmax => "factorised_argmax",
+            Decoding::FlatArgmax => "flat_argmax",
+        }
+    }
+
+    /// The heads this decoding needs for the action space `nvec`, with the conventional names
+    /// (the four components; `q` for the flat head).
+    pub fn heads(self, nvec: [usize; 4]) -> Vec<Head> {
+        match self {
+            Decoding::FactorisedArgmax => HEADS
+                .iter()
+                .zip(nvec)
+                .map(|(h, n)| Head::new(h, n))
+                .collect(),
+            Decoding::FlatArgmax => vec![Head::new(FLAT_HEAD, nvec.iter().product())],
+        }
+    }
+}
+
+impl std::fmt::Display for Decoding {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Decoding {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Decoding::ALL
+            .into_iter()
+            .find(|d| d.name() == s)
+            .ok_or_else(|| {
+                let known: Vec<&str> = Decoding::ALL.iter().map(|d| d.name()).collect();
+                format!(
+                    "`{s}` is not a decoding this build knows ({})",
+                    known.join(", ")
+                )
+            })
+    }
+}
+
+/// The `recurrent` section of a policy that carries a state between steps (a GRU's hidden
+/// state): input `h` and output `h_next`, both `[batch, hidden]`, zeros at an episode's start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Recurrent {
+    pub hidden: usize,
 }
 
 /// The `observation` section: the layout the policy was trained on.
@@ -70,15 +175,21 @@ pub struct ActionTables {
     pub tp_dbm: Vec<f64>,
 }
 
-/// A GLo model card.
+/// A GLo model card, in the version-2 form (a version-1 card is upgraded when read).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ModelCard {
     pub format: String,
     pub format_version: u32,
     pub name: String,
     pub onnx: OnnxSection,
+    /// The output heads, in the order decoding reads them.
+    pub heads: Vec<Head>,
+    pub decoding: Decoding,
+    /// The recurrent state; `None` (`null` or absent) for a feed-forward policy.
+    #[serde(default)]
+    pub recurrent: Option<Recurrent>,
     pub n_agents: usize,
-    pub hidden: usize,
     #[serde(default)]
     pub parameter_sharing: bool,
     pub observation: ObservationSection,
@@ -90,6 +201,31 @@ pub struct ModelCard {
     pub training: Value,
     #[serde(default)]
     pub evaluation: Value,
+    /// The `format_version` of the file the card was read from (1 for an upgraded card); not
+    /// written.
+    #[serde(skip)]
+    pub file_version: u32,
+}
+
+/// A version-1 card as written: four factorised heads named by `HEADS` with sizes `actions.nvec`,
+/// a GRU state of `hidden` values (`onnx.decoding` was free text, and is ignored).
+#[derive(Deserialize)]
+struct CardV1 {
+    format: String,
+    name: String,
+    onnx: OnnxSection,
+    n_agents: usize,
+    hidden: usize,
+    #[serde(default)]
+    parameter_sharing: bool,
+    observation: ObservationSection,
+    actions: ActionTables,
+    #[serde(default)]
+    scenario: Value,
+    #[serde(default)]
+    training: Value,
+    #[serde(default)]
+    evaluation: Value,
 }
 
 /// What the check of a card against a scenario found that is not a reason to refuse it.
@@ -131,6 +267,43 @@ pub fn scenario_json(model: &Model) -> Value {
     serde_json::to_value(table).expect("TOML values are JSON values")
 }
 
+impl CardV1 {
+    /// The version-2 form: heads `HEADS` x `actions.nvec`, `factorised_argmax`, a recurrent
+    /// state of `hidden` values. A zero `hidden` is named as the version-1 field.
+    fn upgrade(self, path: &Path) -> Result<ModelCard, PolicyError> {
+        if self.hidden == 0 {
+            return Err(PolicyError::CardInconsistent {
+                path: path.to_path_buf(),
+                field: "hidden".into(),
+                reason: "is 0".into(),
+            });
+        }
+        Ok(ModelCard {
+            format: self.format,
+            format_version: CARD_VERSION,
+            name: self.name,
+            onnx: self.onnx,
+            heads: HEADS
+                .iter()
+                .zip(&self.actions.nvec)
+                .map(|(h, &n)| Head::new(h, n))
+                .collect(),
+            decoding: Decoding::FactorisedArgmax,
+            recurrent: Some(Recurrent {
+                hidden: self.hidden,
+            }),
+            n_agents: self.n_agents,
+            parameter_sharing: self.parameter_sharing,
+            observation: self.observation,
+            actions: self.actions,
+            scenario: self.scenario,
+            training: self.training,
+            evaluation: self.evaluation,
+            file_version: 1,
+        })
+    }
+}
+
 impl ModelCard {
     /// Reads and parses a card; the format and version are checked first, so a card of another
     /// format or a newer version is named as such rather than as a missing field.
@@ -142,7 +315,7 @@ impl ModelCard {
         ModelCard::parse(&text, path)
     }
 
-    /// Parses a card's text; `path` names it in errors.
+    /// Parses a card's text (version 1 or 2; version 1 is upgraded); `path` names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<ModelCard, PolicyError> {
         let parse_err = |message: String| PolicyError::CardParse {
             path: path.to_path_buf(),
@@ -160,15 +333,39 @@ impl ModelCard {
             });
         }
         let version = v.get("format_version").and_then(Value::as_u64);
-        if version != Some(u64::from(CARD_VERSION)) {
-            return Err(PolicyError::CardVersion {
-                path: path.to_path_buf(),
-                found: version.unwrap_or(0),
-                supported: CARD_VERSION,
-            });
-        }
-        let mut card: ModelCard =
-            serde_json::from_value(v).map_err(|e| parse_err(e.to_string()))?;
+        let mut card = match version {
+            Some(1) => serde_json::from_value::<CardV1>(v)
+                .map_err(|e| parse_err(e.to_string()))?
+                .upgrade(path)?,
+            Some(2) => {
+                // An unknown decoding is named as such, not as serde's "unknown variant".
+                if let Some(d) = v.get("decoding") {
+                    let reason = match d.as_str().map(str::parse::<Decoding>) {
+                        Some(Ok(_)) => None,
+                        Some(Err(reason)) => Some(reason),
+                        None => Some(format!("is {d}, expected a string")),
+                    };
+                    if let Some(reason) = reason {
+                        return Err(PolicyError::CardInconsistent {
+                            path: path.to_path_buf(),
+                            field: "decoding".into(),
+                            reason,
+                        });
+                    }
+                }
+                let mut card: ModelCard =
+                    serde_json::from_value(v).map_err(|e| parse_err(e.to_string()))?;
+                card.file_version = 2;
+                card
+            }
+            other => {
+                return Err(PolicyError::CardVersion {
+                    path: path.to_path_buf(),
+                    found: other.unwrap_or(0),
+                    supported: "1 and 2",
+                })
+            }
+        };
         card.pin_observation_version();
         card.check_consistency(path)?;
         Ok(card)
@@ -188,19 +385,34 @@ impl ModelCard {
         }
     }
 
-    /// A card describing a model's interface (what `export.py` writes, less the training
-    /// record), for tools and tests.
+    /// A card describing a model's interface for the GRU MAPPO actor (four factorised heads, a
+    /// recurrent state of 128), as `export.py` writes it less the training record, for tools
+    /// and tests.
     pub fn describe(model: &Model, name: &str, onnx_file: &str, sha256: &str) -> ModelCard {
-        let hidden = 128;
+        ModelCard::describe_as(
+            model,
+            name,
+            onnx_file,
+            sha256,
+            Decoding::FactorisedArgmax,
+            Some(128),
+        )
+    }
+
+    /// A card describing a model's interface for a policy of `decoding` (its conventional
+    /// heads, [`Decoding::heads`]) with a recurrent state of `hidden` values, or none.
+    pub fn describe_as(
+        model: &Model,
+        name: &str,
+        onnx_file: &str,
+        sha256: &str,
+        decoding: Decoding,
+        hidden: Option<usize>,
+    ) -> ModelCard {
         let d = model.obs.dim();
-        let batch = || Dim::Named("batch".into());
-        let mut outputs: BTreeMap<String, Vec<Dim>> = HEADS
-            .iter()
-            .zip(model.actions.nvec)
-            .map(|(h, n)| (h.to_string(), vec![batch(), Dim::Fixed(n as u64)]))
-            .collect();
-        outputs.insert("h_next".into(), vec![batch(), Dim::Fixed(hidden)]);
-        ModelCard {
+        let heads = decoding.heads(model.actions.nvec);
+        let recurrent = hidden.map(|hidden| Recurrent { hidden });
+        let mut card = ModelCard {
             format: CARD_FORMAT.into(),
             format_version: CARD_VERSION,
             name: name.into(),
@@ -208,20 +420,13 @@ impl ModelCard {
                 file: onnx_file.into(),
                 sha256: sha256.into(),
                 opset: 17,
-                inputs: [
-                    ("obs".to_string(), vec![batch(), Dim::Fixed(d as u64)]),
-                    ("h".to_string(), vec![batch(), Dim::Fixed(hidden)]),
-                    ("agent".to_string(), vec![batch()]),
-                ]
-                .into_iter()
-                .collect(),
-                outputs,
-                decoding:
-                    "greedy: argmax of each logit vector gives the action index of that component"
-                        .into(),
+                inputs: BTreeMap::new(),
+                outputs: BTreeMap::new(),
             },
+            heads,
+            decoding,
+            recurrent,
             n_agents: model.n_uavs(),
-            hidden: hidden as usize,
             parameter_sharing: false,
             observation: ObservationSection {
                 version: model.obs.version,
@@ -248,7 +453,67 @@ impl ModelCard {
             scenario: scenario_json(model),
             training: Value::Object(Default::default()),
             evaluation: Value::Object(Default::default()),
+            file_version: CARD_VERSION,
+        };
+        card.set_onnx_interface();
+        card
+    }
+
+    /// Rewrites `onnx.inputs` and `onnx.outputs` from the observation dim, the heads and the
+    /// recurrent state (the interface [`ModelCard::check_consistency`] expects).
+    pub fn set_onnx_interface(&mut self) {
+        let shape = |size: Option<usize>| -> Vec<Dim> {
+            std::iter::once(Dim::Named("batch".into()))
+                .chain(size.map(|s| Dim::Fixed(s as u64)))
+                .collect()
+        };
+        self.onnx.inputs = self
+            .expected_inputs()
+            .into_iter()
+            .map(|(k, s)| (k.to_string(), shape(s)))
+            .collect();
+        self.onnx.outputs = self
+            .expected_outputs()
+            .into_iter()
+            .map(|(k, s)| (k, shape(Some(s))))
+            .collect();
+    }
+
+    /// The recurrent state's length, if the policy has one.
+    pub fn hidden(&self) -> Option<usize> {
+        self.recurrent.map(|r| r.hidden)
+    }
+
+    /// The recurrent state's length, 0 for a feed-forward policy (the length of `h` per row).
+    pub fn state_len(&self) -> usize {
+        self.hidden().unwrap_or(0)
+    }
+
+    /// The action space of the card's tables.
+    pub fn action_space(&self) -> ActionSpace {
+        ActionSpace { nvec: self.nvec() }
+    }
+
+    /// The ONNX inputs the card declares, in order, each with its size after the batch (`None`:
+    /// `[batch]` only): `obs`, `h` (recurrent only), `agent`.
+    pub fn expected_inputs(&self) -> Vec<(&'static str, Option<usize>)> {
+        let mut v = vec![(OBS_INPUT, Some(self.observation.dim))];
+        if let Some(h) = self.hidden() {
+            v.push((STATE_INPUT, Some(h)));
         }
+        v.push((AGENT_INPUT, None));
+        v
+    }
+
+    /// The ONNX outputs the card declares, in order, each with its size after the batch: every
+    /// head, then `h_next` (recurrent only).
+    pub fn expected_outputs(&self) -> Vec<(String, usize)> {
+        let mut v: Vec<(String, usize)> =
+            self.heads.iter().map(|h| (h.name.clone(), h.n)).collect();
+        if let Some(h) = self.hidden() {
+            v.push((STATE_OUTPUT.to_string(), h));
+        }
+        v
     }
 
     /// The action-table sizes as an array (after `check_consistency`, `nvec` has 4 entries).
@@ -260,8 +525,9 @@ impl ModelCard {
         n
     }
 
-    /// Checks that the card agrees with itself: table lengths against `nvec`, the ONNX
-    /// interface against the observation dim, the hidden size and `nvec`.
+    /// Checks that the card agrees with itself: table lengths against `nvec`, the heads against
+    /// the decoding and `nvec`, the ONNX interface against the observation dim, the heads and
+    /// the recurrent state.
     pub fn check_consistency(&self, path: &Path) -> Result<(), PolicyError> {
         let bad = |field: &str, reason: String| {
             Err(PolicyError::CardInconsistent {
@@ -273,8 +539,8 @@ impl ModelCard {
         if self.n_agents == 0 {
             return bad("n_agents", "is 0".into());
         }
-        if self.hidden == 0 {
-            return bad("hidden", "is 0".into());
+        if self.recurrent.is_some_and(|r| r.hidden == 0) {
+            return bad("recurrent.hidden", "is 0".into());
         }
         if self.observation.dim == 0 {
             return bad("observation.dim", "is 0".into());
@@ -305,24 +571,24 @@ impl ModelCard {
                 );
             }
         }
-        let want_in: [(&str, Option<usize>); 3] = [
-            ("obs", Some(self.observation.dim)),
-            ("h", Some(self.hidden)),
-            ("agent", None),
-        ];
-        let want_out: Vec<(&str, Option<usize>)> = HEADS
-            .iter()
-            .zip(&a.nvec)
-            .map(|(h, &n)| (*h, Some(n)))
-            .chain([("h_next", Some(self.hidden))])
+        self.check_heads(path)?;
+        let want_in: Vec<(String, Option<usize>)> = self
+            .expected_inputs()
+            .into_iter()
+            .map(|(k, s)| (k.to_string(), s))
+            .collect();
+        let want_out: Vec<(String, Option<usize>)> = self
+            .expected_outputs()
+            .into_iter()
+            .map(|(k, s)| (k, Some(s)))
             .collect();
         for (section, map, want) in [
-            ("onnx.inputs", &self.onnx.inputs, &want_in[..]),
-            ("onnx.outputs", &self.onnx.outputs, &want_out[..]),
+            ("onnx.inputs", &self.onnx.inputs, &want_in),
+            ("onnx.outputs", &self.onnx.outputs, &want_out),
         ] {
             for (name, size) in want {
                 let field = format!("{section}.{name}");
-                let Some(dims) = map.get(*name) else {
+                let Some(dims) = map.get(name) else {
                     return bad(&field, "is missing".into());
                 };
                 let expected: Vec<String> = std::iter::once("batch".to_string())
@@ -343,11 +609,17 @@ impl ModelCard {
                     );
                 }
             }
-            if let Some(extra) = map.keys().find(|k| !want.iter().any(|(name, _)| name == k)) {
-                return bad(
-                    &format!("{section}.{extra}"),
-                    "is not part of the GLo policy interface".into(),
-                );
+            if let Some(extra) = map
+                .keys()
+                .find(|k| !want.iter().any(|(name, _)| name == *k))
+            {
+                let reason = match (extra.as_str(), self.recurrent) {
+                    (STATE_INPUT | STATE_OUTPUT, None) => {
+                        "is a recurrent state, but the card declares none (recurrent: null)"
+                    }
+                    _ => "is not part of the interface the card declares (its heads and state)",
+                };
+                return bad(&format!("{section}.{extra}"), reason.into());
             }
         }
         let sha = &self.onnx.sha256;
@@ -360,6 +632,92 @@ impl ModelCard {
         Ok(())
     }
 
+    /// The heads: at least one, unique names that are not the interface's other names, sizes
+    /// above 0, and what the decoding needs (four component heads of sizes `nvec`, or one head
+    /// of the flat action count).
+    fn check_heads(&self, path: &Path) -> Result<(), PolicyError> {
+        let bad = |field: String, reason: String| {
+            Err(PolicyError::CardInconsistent {
+                path: path.to_path_buf(),
+                field,
+                reason,
+            })
+        };
+        if self.heads.is_empty() {
+            return bad("heads".into(), "is empty".into());
+        }
+        for (k, h) in self.heads.iter().enumerate() {
+            if [OBS_INPUT, STATE_INPUT, AGENT_INPUT, STATE_OUTPUT].contains(&h.name.as_str()) {
+                return bad(
+                    format!("heads[{k}].name"),
+                    format!("`{}` is reserved for the policy's inputs and state", h.name),
+                );
+            }
+            if self.heads[..k].iter().any(|o| o.name == h.name) {
+                return bad(
+                    format!("heads[{k}].name"),
+                    format!("`{}` names two heads", h.name),
+                );
+            }
+            if h.n == 0 {
+                return bad(format!("heads[{k}].n"), "is 0".into());
+            }
+        }
+        let nvec = self.nvec();
+        match self.decoding {
+            Decoding::FactorisedArgmax => {
+                if self.heads.len() != 4 {
+                    return bad(
+                        "heads".into(),
+                        format!(
+                            "has {} heads, but factorised_argmax needs 4 (direction, speed, sf, tp)",
+                            self.heads.len()
+                        ),
+                    );
+                }
+                for (k, h) in self.heads.iter().enumerate() {
+                    if h.name != HEADS[k] {
+                        return bad(
+                            format!("heads[{k}].name"),
+                            format!(
+                                "is `{}`, but factorised_argmax reads the heads in the order \
+                                 direction, speed, sf, tp (expected `{}`)",
+                                h.name, HEADS[k]
+                            ),
+                        );
+                    }
+                    if h.n != nvec[k] {
+                        return bad(
+                            format!("heads[{k}].n"),
+                            format!("is {} but actions.nvec[{k}] is {}", h.n, nvec[k]),
+                        );
+                    }
+                }
+            }
+            Decoding::FlatArgmax => {
+                if self.heads.len() != 1 {
+                    return bad(
+                        "heads".into(),
+                        format!(
+                            "has {} heads, but flat_argmax needs 1 (over the flat joint action)",
+                            self.heads.len()
+                        ),
+                    );
+                }
+                let flat = self.action_space().flat_len();
+                if self.heads[0].n != flat {
+                    return bad(
+                        "heads[0].n".into(),
+                        format!(
+                            "is {}, but flat_argmax needs the product of actions.nvec {:?} = {flat}",
+                            self.heads[0].n, nvec
+                        ),
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
     /// Checks the card against the scenario to fly: the observation version, dim and fields,
     /// U, and the action tables must match, or the card is refused with every differing field
     /// named. Any other difference of the training scenario is returned, not refused.
@@ -571,14 +929,267 @@ mod tests {
         let e = parse(&serde_json::json!({"format": "onnx"})).unwrap_err();
         assert!(e.to_string().contains("not a GLo model card"), "{e}");
         let e =
-            parse(&serde_json::json!({"format": "glo-policy", "format_version": 2})).unwrap_err();
+            parse(&serde_json::json!({"format": "glo-policy", "format_version": 3})).unwrap_err();
         assert!(
-            e.to_string().contains("format_version 2 is not supported"),
+            e.to_string()
+                .contains("format_version 3 is not supported (this build reads 1 and 2)"),
             "{e}"
         );
-        let e =
-            parse(&serde_json::json!({"format": "glo-policy", "format_version": 1})).unwrap_err();
-        assert!(e.to_string().contains("missing field"), "{e}");
+        for version in [1, 2] {
+            let e = parse(&serde_json::json!({"format": "glo-policy", "format_version": version}))
+                .unwrap_err();
+            assert!(e.to_string().contains("missing field"), "{e}");
+        }
+    }
+
+    /// A version-1 card of the described policy: no heads, decoding or recurrent; `hidden`,
+    /// and the free-text `onnx.decoding`.
+    fn v1(c: &ModelCard) -> Value {
+        let mut v = serde_json::to_value(c).unwrap();
+        let o = v.as_object_mut().unwrap();
+        for k in ["heads", "decoding", "recurrent"] {
+            o.remove(k).unwrap();
+        }
+        o.insert("format_version".into(), 1.into());
+        o.insert("hidden".into(), c.state_len().into());
+        v["onnx"]["decoding"] = "greedy: argmax of each logit vector".into();
+        v
+    }
+
+    #[test]
+    fn a_version_1_card_is_upgraded_to_heads_decoding_and_state() {
+        let c = card();
+        let back = parse(&v1(&c)).unwrap();
+        assert_eq!(back.file_version, 1);
+        assert_eq!(
+            ModelCard {
+                file_version: 2,
+                ..back.clone()
+            },
+            c
+        );
+        assert_eq!(back.decoding, Decoding::FactorisedArgmax);
+        assert_eq!(back.hidden(), Some(128));
+        let heads: Vec<(&str, usize)> = back.heads.iter().map(|h| (h.name.as_str(), h.n)).collect();
+        assert_eq!(
+            heads,
+            [("direction", 17), ("speed", 6), ("sf", 6), ("tp", 5)]
+        );
+        // Written back, it is a version-2 card.
+        let v = serde_json::to_value(&back).unwrap();
+        assert_eq!(v["format_version"], 2);
+        assert_eq!(v["recurrent"]["hidden"], 128);
+        assert!(v.get("hidden").is_none() && v.get("file_version").is_none());
+        let mut bad = v1(&c);
+        bad["hidden"] = 0.into();
+        assert!(parse(&bad).unwrap_err().to_string().contains("hidden is 0"));
+        // The committed version-1 cards read as the GRU MAPPO actor.
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../policies");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "json") {
+                let c = ModelCard::read(&p).unwrap();
+                if c.file_version == 1 {
+                    assert_eq!(c.decoding, Decoding::FactorisedArgmax, "{}", p.display());
+                    assert_eq!(
+                        (c.hidden(), c.heads.len()),
+                        (Some(128), 4),
+                        "{}",
+                        p.display()
+                    );
+                    n += 1;
+                }
+            }
+        }
+        assert!(n >= 4, "{n} version-1 cards under {}", dir.display());
+    }
+
+    #[test]
+    fn flat_and_feed_forward_cards_round_trip() {
+        let m = model(&[]);
+        for (decoding, hidden) in [
+            (Decoding::FlatArgmax, None),
+            (Decoding::FlatArgmax, Some(64)),
+            (Decoding::FactorisedArgmax, None),
+        ] {
+            let c = ModelCard::describe_as(&m, "t", "t.onnx", &"ab".repeat(32), decoding, hidden);
+            let v = serde_json::to_value(&c).unwrap();
+            assert_eq!(v["decoding"], decoding.name());
+            assert_eq!(parse(&v).unwrap(), c);
+            c.check_against(Path::new("t.json"), &m).unwrap();
+            let inputs: Vec<&String> = c.onnx.inputs.keys().collect();
+            let outputs: Vec<&String> = c.onnx.outputs.keys().collect();
+            match hidden {
+                Some(_) => {
+                    assert_eq!(inputs, ["agent", "h", "obs"]);
+                    assert!(outputs.contains(&&"h_next".to_string()));
+                }
+                None => {
+                    assert_eq!(inputs, ["agent", "obs"]);
+                    assert!(!outputs.contains(&&"h_next".to_string()));
+                    assert!(v["recurrent"].is_null());
+                }
+            }
+        }
+        let flat = ModelCard::describe_as(
+            &m,
+            "t",
+            "t.onnx",
+            &"ab".repeat(32),
+            Decoding::FlatArgmax,
+            None,
+        );
+        assert_eq!(flat.heads, [Head::new("q", 3060)]);
+        // `recurrent` may be left out.
+        let mut v = serde_json::to_value(&flat).unwrap();
+        v.as_object_mut().unwrap().remove("recurrent");
+        assert_eq!(parse(&v).unwrap(), flat);
+    }
+
+    #[test]
+    fn an_unknown_decoding_or_field_is_refused_by_name() {
+        let mut v = serde_json::to_value(card()).unwrap();
+        v["decoding"] = "softmax_sample".into();
+        let e = parse(&v).unwrap_err().to_string();
+        assert!(
+            e.contains("decoding `softmax_sample` is not a decoding this build knows (factorised_argmax, flat_argmax)"),
+            "{e}"
+        );
+        v["decoding"] = 3.into();
+        assert!(parse(&v)
+            .unwrap_err()
+            .to_string()
+            .contains("decoding is 3, expected a string"));
+        let mut v = serde_json::to_value(card()).unwrap();
+        v["hidden"] = 128.into();
+        let e = parse(&v).unwrap_err().to_string();
+        assert!(e.contains("unknown field `hidden`"), "{e}");
+        let mut v = serde_json::to_value(card()).unwrap();
+        v["recurrent"] = serde_json::json!({"hidden": 128, "cell": "lstm"});
+        assert!(parse(&v)
+            .unwrap_err()
+            .to_string()
+            .contains("unknown field `cell`"));
+    }
+
+    #[test]
+    fn heads_must_fit_the_decoding_and_the_action_tables() {
+        let m = model(&[]);
+        let err = |f: &dyn Fn(&mut ModelCard), decoding: Decoding| -> String {
+            let mut c =
+                ModelCard::describe_as(&m, "t", "t.onnx", &"ab".repeat(32), decoding, Some(8));
+            f(&mut c);
+            c.set_onnx_interface();
+            parse(&serde_json::to_value(&c).unwrap())
+                .unwrap_err()
+                .to_string()
+        };
+        let f = Decoding::FactorisedArgmax;
+        let e = err(
+            &|c| {
+                c.heads.pop();
+            },
+            f,
+        );
+        assert!(
+            e.contains("heads has 3 heads, but factorised_argmax needs 4"),
+            "{e}"
+        );
+        let e = err(&|c| c.heads[3].n = 4, f);
+        assert!(
+            e.contains("heads[3].n is 4 but actions.nvec[3] is 5"),
+            "{e}"
+        );
+        let e = err(&|c| c.heads.swap(2, 3), f);
+        assert!(
+            e.contains("heads[2].name is `tp`") && e.contains("expected `sf`"),
+            "{e}"
+        );
+        let e = err(&|c| c.heads[1].name = "h_next".into(), f);
+        assert!(e.contains("heads[1].name `h_next` is reserved"), "{e}");
+        let e = err(&|c| c.heads.clear(), f);
+        assert!(e.contains("heads is empty"), "{e}");
+        let e = err(&|c| c.recurrent = Some(Recurrent { hidden: 0 }), f);
+        assert!(e.contains("recurrent.hidden is 0"), "{e}");
+        let fl = Decoding::FlatArgmax;
+        let e = err(&|c| c.heads[0].n = 3059, fl);
+        assert!(
+            e.contains("heads[0].n is 3059, but flat_argmax needs the product of actions.nvec [17, 6, 6, 5] = 3060"),
+            "{e}"
+        );
+        let e = err(&|c| c.heads.push(Head::new("v", 3060)), fl);
+        assert!(
+            e.contains("heads has 2 heads, but flat_argmax needs 1"),
+            "{e}"
+        );
+        let e = err(
+            &|c| c.heads.push(Head::new("v", 1)),
+            Decoding::FactorisedArgmax,
+        );
+        assert!(e.contains("heads has 5 heads"), "{e}");
+        let e = err(
+            &|c| c.heads = vec![Head::new("q", 3060), Head::new("q", 1)],
+            fl,
+        );
+        assert!(e.contains("heads[1].name `q` names two heads"), "{e}");
+    }
+
+    #[test]
+    fn the_onnx_interface_must_match_the_heads_and_the_state() {
+        let m = model(&[]);
+        // A feed-forward card whose interface still lists the GRU state.
+        let mut c = ModelCard::describe_as(
+            &m,
+            "t",
+            "t.onnx",
+            &"ab".repeat(32),
+            Decoding::FactorisedArgmax,
+            None,
+        );
+        c.onnx.inputs.insert(
+            "h".into(),
+            vec![Dim::Named("batch".into()), Dim::Fixed(128)],
+        );
+        let e = parse(&serde_json::to_value(&c).unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("onnx.inputs.h is a recurrent state, but the card declares none"),
+            "{e}"
+        );
+        // A recurrent card without the state's output.
+        let mut c = card();
+        c.onnx.outputs.remove("h_next");
+        let e = parse(&serde_json::to_value(&c).unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("onnx.outputs.h_next is missing"), "{e}");
+        // A flat card whose interface lists the factorised heads.
+        let mut c = ModelCard::describe_as(
+            &m,
+            "t",
+            "t.onnx",
+            &"ab".repeat(32),
+            Decoding::FlatArgmax,
+            None,
+        );
+        c.onnx.outputs = card().onnx.outputs;
+        let e = parse(&serde_json::to_value(&c).unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("onnx.outputs.q is missing"), "{e}");
+        c.onnx.outputs.insert(
+            "q".into(),
+            vec![Dim::Named("batch".into()), Dim::Fixed(3060)],
+        );
+        let e = parse(&serde_json::to_value(&c).unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("onnx.outputs.direction is not part of the interface"),
+            "{e}"
+        );
     }
 
     #[test]

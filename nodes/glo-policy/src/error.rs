@@ -41,7 +41,7 @@ pub enum PolicyError {
     CardVersion {
         path: PathBuf,
         found: u64,
-        supported: u32,
+        supported: &'static str,
     },
     /// The card contradicts itself (e.g. `onnx.outputs.sf` against `actions.nvec`).
     #[error("model card {}: {field} {reason}", path.display())]

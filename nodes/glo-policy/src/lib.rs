@@ -2,7 +2,8 @@
 //! (written by `policies/glo_train/export.py`), checked against the scenario to fly and run as
 //! decentralised [`AgentPolicy`] agents.
 //!
-//! - [`card`]: the model card, its self-consistency check, its check against a
+//! - [`card`]: the model card (version 2: declared heads, a [`Decoding`], an optional recurrent
+//!   state; version 1 is upgraded on read), its self-consistency check, its check against a
 //!   [`glo_model::Model`] (observation version and dim, U, action tables: refused with every
 //!   differing field named; other scenario keys: reported) and the ONNX file's sha256.
 //! - [`backend`]: one [`Backend`] trait over ONNX Runtime ([`ort_backend`], the library loaded
@@ -10,14 +11,16 @@
 //!   pure Rust), chosen by [`BackendChoice`] (`auto`: ONNX Runtime when its library is found and
 //!   loads, else tract).
 //! - [`OnnxPolicy`]: a loaded file, shared by its agents; [`OnnxPolicy::run`] runs a batch.
-//! - [`OnnxAgent`]: UAV u's agent: its own GRU hidden state, batch 1, greedy decoding.
+//! - [`OnnxAgent`]: UAV u's agent: its own recurrent state (if the policy has one), batch 1,
+//!   greedy decoding as the card's `decoding` says (an argmax per head, or one argmax over the
+//!   flat joint action decoded by [`glo_model::ActionSpace::unflatten`]).
 //!
 //! Errors: everything that can be checked is checked when the policy is loaded (the card, the
 //! hash, the graph's inputs and outputs, and a dry run at batch 1 and 3 whose every output must
 //! have the card's shape and be finite), so a policy that loads has the interface `act`
 //! relies on. [`AgentPolicy::act`] is infallible; should a run still fail there (ONNX Runtime
 //! reporting an error, or non-finite logits for some observation), the agent logs the error
-//! with `tracing`, counts it in [`OnnxPolicy::failures`], keeps its hidden state, and returns
+//! with `tracing`, counts it in [`OnnxPolicy::failures`], keeps its recurrent state, and returns
 //! the hover action (the straight-ahead direction at the lowest speed, with its previous SF and
 //! TP). Callers check `failures()` after an episode and treat a non-zero count as a failed
 //! run: `glo episode` does.
@@ -38,7 +41,7 @@ use std::sync::Arc;
 use glo_model::{Action, AgentPolicy, Model};
 
 pub use backend::{argmax, find_onnxruntime, Backend, BackendChoice, Outputs};
-pub use card::{card_path, CardCheck, ModelCard};
+pub use card::{card_path, CardCheck, Decoding, Head, ModelCard, Recurrent};
 pub use error::{Difference, PolicyError};
 
 struct Inner {
@@ -46,8 +49,10 @@ struct Inner {
     onnx: PathBuf,
     backend: Box<dyn Backend>,
     obs_dim: usize,
+    /// Length of the recurrent state, 0 for a feed-forward policy.
     hidden: usize,
-    nvec: [usize; 4],
+    /// Length of every output the backend returns: the heads, then `h_next` if recurrent.
+    output_sizes: Vec<(String, usize)>,
     /// Direction and speed indices of the hover action (straight ahead, lowest speed).
     hover: (usize, usize),
     failures: AtomicU64,
@@ -169,8 +174,8 @@ impl OnnxPolicy {
         let p = OnnxPolicy {
             inner: Arc::new(Inner {
                 obs_dim: card.observation.dim,
-                hidden: card.hidden,
-                nvec: card.nvec(),
+                hidden: card.state_len(),
+                output_sizes: card.expected_outputs(),
                 hover: (hover_dir, hover_speed),
                 onnx: onnx.to_path_buf(),
                 backend,
@@ -247,9 +252,19 @@ impl OnnxPolicy {
         self.inner.obs_dim
     }
 
-    /// Length of the GRU hidden state.
+    /// Length of the recurrent state per row (0 for a feed-forward policy).
     pub fn hidden(&self) -> usize {
         self.inner.hidden
+    }
+
+    /// Whether the policy carries a recurrent state between steps.
+    pub fn is_recurrent(&self) -> bool {
+        self.inner.card.recurrent.is_some()
+    }
+
+    /// How actions are decoded from the heads.
+    pub fn decoding(&self) -> Decoding {
+        self.inner.card.decoding
     }
 
     /// Steps at which an agent's run failed and it hovered instead (see the crate docs).
@@ -257,9 +272,9 @@ impl OnnxPolicy {
         self.inner.failures.load(Ordering::Relaxed)
     }
 
-    /// Runs one batch: `obs` `[batch, obs_dim]`, `h` `[batch, hidden]` and `agent` `[batch]`
-    /// (UAV indices), row-major; checks the input sizes and agent indices, and the size of
-    /// every output.
+    /// Runs one batch: `obs` `[batch, obs_dim]`, `h` `[batch, hidden]` (empty for a
+    /// feed-forward policy) and `agent` `[batch]` (UAV indices), row-major; checks the input
+    /// sizes and agent indices, and the number and size of the outputs.
     pub fn run(
         &self,
         obs: &[f32],
@@ -296,27 +311,43 @@ impl OnnxPolicy {
                 n_agents: n,
             });
         }
-        let [d, s, f, t, h_next] = i.backend.run_raw(obs, h, agent, batch)?;
-        let sizes = [i.nvec[0], i.nvec[1], i.nvec[2], i.nvec[3], i.hidden];
-        let names = ["direction", "speed", "sf", "tp", "h_next"];
-        for ((v, n), name) in [&d, &s, &f, &t, &h_next].iter().zip(sizes).zip(names) {
+        let mut outs = i.backend.run_raw(obs, h, agent, batch)?;
+        let run_err = |message: String| PolicyError::Run {
+            backend: i.backend.name(),
+            message,
+        };
+        if outs.len() != i.output_sizes.len() {
+            let names: Vec<&str> = i.output_sizes.iter().map(|(k, _)| k.as_str()).collect();
+            return Err(run_err(format!(
+                "the backend returned {} outputs, expected {} ({})",
+                outs.len(),
+                names.len(),
+                names.join(", ")
+            )));
+        }
+        for (v, (name, n)) in outs.iter().zip(&i.output_sizes) {
             if v.len() != batch * n {
-                return Err(PolicyError::Run {
-                    backend: i.backend.name(),
-                    message: format!(
-                        "output {name} has {} values, expected {batch} x {n}",
-                        v.len()
-                    ),
-                });
+                return Err(run_err(format!(
+                    "output {name} has {} values, expected {batch} x {n}",
+                    v.len()
+                )));
             }
         }
-        Ok(Outputs {
+        let h_next = if i.hidden > 0 {
+            outs.pop().expect("sizes checked")
+        } else {
+            Vec::new()
+        };
+        let card = &i.card;
+        Ok(Outputs::new(
             batch,
-            nvec: i.nvec,
-            hidden: i.hidden,
-            logits: [d, s, f, t],
+            card.heads.iter().map(|h| h.n).collect(),
+            outs,
+            i.hidden,
             h_next,
-        })
+            card.decoding,
+            card.action_space(),
+        ))
     }
 
     /// The agent of UAV `uav` (panics unless `uav < n_agents()`).
@@ -340,8 +371,8 @@ impl OnnxPolicy {
     }
 }
 
-/// UAV u's agent of an [`OnnxPolicy`]: its own GRU hidden state (zeros at `reset`), batch 1,
-/// greedy decoding.
+/// UAV u's agent of an [`OnnxPolicy`]: its own recurrent state (zeros at `reset`; none for a
+/// feed-forward policy), batch 1, greedy decoding as the card's `decoding` says.
 pub struct OnnxAgent {
     policy: OnnxPolicy,
     uav: usize,
@@ -350,7 +381,7 @@ pub struct OnnxAgent {
 }
 
 impl OnnxAgent {
-    /// The hidden state the next `act` starts from.
+    /// The recurrent state the next `act` starts from (empty for a feed-forward policy).
     pub fn hidden_state(&self) -> &[f32] {
         &self.h
     }
@@ -393,13 +424,7 @@ impl AgentPolicy for OnnxAgent {
         match result {
             Ok(out) => {
                 self.h.copy_from_slice(out.row_h_next(0));
-                let [direction, speed, sf, tp] = out.greedy(0);
-                self.last = Action {
-                    direction,
-                    speed,
-                    sf,
-                    tp,
-                };
+                self.last = out.action(0);
                 self.last
             }
             Err(e) => {
@@ -416,17 +441,22 @@ impl AgentPolicy for OnnxAgent {
 mod tests {
     use std::sync::atomic::AtomicBool;
 
-    use glo_model::Scenario;
+    use glo_model::{ActionSpace, Scenario};
 
     use super::*;
 
-    /// Logits peaking at `obs[k]` (mod n) for component k, plus the agent index on direction;
-    /// h_next = h + 1. `fail` makes a run fail; `nan` and `short` spoil its outputs.
+    /// Logits peaking at `obs[k]` (mod n) for component k, plus the agent index on direction
+    /// (with `flat`: one head peaking at the flat index of those four); h_next = h + 1 unless
+    /// `feed_forward`. `fail` makes a run fail; `nan` and `short` spoil its outputs; `state`
+    /// returns h_next even for a feed-forward card.
     #[derive(Default)]
     struct Mock {
         fail: Arc<AtomicBool>,
         nan: Arc<AtomicBool>,
         short: bool,
+        flat: bool,
+        feed_forward: bool,
+        state: bool,
         nvec: [usize; 4],
     }
 
@@ -440,7 +470,7 @@ mod tests {
             h: &[f32],
             agent: &[i64],
             batch: usize,
-        ) -> Result<[Vec<f32>; 5], PolicyError> {
+        ) -> Result<Vec<Vec<f32>>, PolicyError> {
             if self.fail.load(Ordering::Relaxed) {
                 return Err(PolicyError::Run {
                     backend: "mock",
@@ -448,23 +478,44 @@ mod tests {
                 });
             }
             let d = obs.len() / batch;
-            let mut out: [Vec<f32>; 5] = Default::default();
+            let space = ActionSpace { nvec: self.nvec };
+            let peak = |n: usize, target: usize| {
+                (0..n).map(move |j| -((j as f32) - target as f32).powi(2))
+            };
+            let mut out: Vec<Vec<f32>> = vec![Vec::new(); if self.flat { 1 } else { 4 }];
             for r in 0..batch {
-                for k in 0..4 {
-                    let n = self.nvec[k];
-                    let mut target = obs[r * d + k].max(0.0) as usize;
-                    if k == 0 {
-                        target += agent[r] as usize;
+                let t: Vec<usize> = (0..4)
+                    .map(|k| {
+                        let mut target = obs[r * d + k].max(0.0) as usize;
+                        if k == 0 {
+                            target += agent[r] as usize;
+                        }
+                        target % self.nvec[k]
+                    })
+                    .collect();
+                if self.flat {
+                    let a = Action {
+                        direction: t[0],
+                        speed: t[1],
+                        sf: t[2],
+                        tp: t[3],
+                    };
+                    out[0].extend(peak(space.flat_len(), space.flatten(&a)));
+                } else {
+                    for k in 0..4 {
+                        out[k].extend(peak(self.nvec[k], t[k]));
                     }
-                    out[k].extend((0..n).map(|j| -((j as f32) - (target % n) as f32).powi(2)));
                 }
             }
-            out[4] = h.iter().map(|x| x + 1.0).collect();
+            if !self.feed_forward || self.state {
+                out.push(h.iter().map(|x| x + 1.0).collect());
+            }
+            let k = |factorised: usize| if self.flat { 0 } else { factorised };
             if self.nan.load(Ordering::Relaxed) {
-                out[1][0] = f32::NAN;
+                out[k(1)][0] = f32::NAN;
             }
             if self.short {
-                out[2].pop();
+                out[k(2)].pop();
             }
             Ok(out)
         }
@@ -474,17 +525,21 @@ mod tests {
         Model::new(Scenario::default()).unwrap()
     }
 
-    fn card(m: &Model) -> ModelCard {
-        ModelCard::describe(m, "mock", "mock.onnx", &"0".repeat(64))
-    }
-
     fn policy(mock: Mock) -> Result<OnnxPolicy, PolicyError> {
         let m = model();
+        let decoding = if mock.flat {
+            Decoding::FlatArgmax
+        } else {
+            Decoding::FactorisedArgmax
+        };
+        let hidden = (!mock.feed_forward).then_some(128);
+        let card =
+            ModelCard::describe_as(&m, "mock", "mock.onnx", &"0".repeat(64), decoding, hidden);
         let mock = Mock {
             nvec: m.actions.nvec,
             ..mock
         };
-        OnnxPolicy::with_backend(card(&m), Path::new("mock.onnx"), Box::new(mock))
+        OnnxPolicy::with_backend(card, Path::new("mock.onnx"), Box::new(mock))
     }
 
     #[test]
@@ -595,5 +650,78 @@ mod tests {
             .unwrap();
         assert_eq!(out.greedy(0), [0, 0, 0, 0]);
         assert_eq!(out.greedy(1), [1, 0, 0, 0]);
+    }
+
+    #[test]
+    fn flat_and_feed_forward_policies_decode_the_same_actions() {
+        let d = model().obs.dim();
+        let mut obs = vec![0.0f32; d];
+        obs[..4].copy_from_slice(&[3.0, 2.0, 5.0, 1.0]);
+        let mut seen = Vec::new();
+        for (flat, feed_forward) in [(false, false), (true, false), (false, true), (true, true)] {
+            let p = policy(Mock {
+                flat,
+                feed_forward,
+                ..Mock::default()
+            })
+            .unwrap();
+            assert_eq!(p.is_recurrent(), !feed_forward);
+            assert_eq!(p.hidden(), if feed_forward { 0 } else { 128 });
+            let mut a0 = p.agent(0);
+            let mut a1 = p.agent(1);
+            let (x, y) = (a0.act(&obs), a1.act(&obs));
+            assert_eq!(a0.hidden_state().len(), p.hidden());
+            seen.push((x, y));
+            let out = p
+                .run(
+                    &[obs.clone(), obs.clone()].concat(),
+                    &vec![0.0; 2 * p.hidden()],
+                    &[0, 1],
+                    2,
+                )
+                .unwrap();
+            assert_eq!(out.greedy(1), [4, 2, 5, 1]);
+            assert_eq!(out.n_heads(), if flat { 1 } else { 4 });
+            assert_eq!(out.row_h_next(0).len(), p.hidden());
+        }
+        assert_eq!(seen[0].0.direction, 3);
+        assert!(seen.iter().all(|s| *s == seen[0]), "{seen:?}");
+        // A feed-forward policy takes no state.
+        let p = policy(Mock {
+            feed_forward: true,
+            ..Mock::default()
+        })
+        .unwrap();
+        let e = p.run(&obs, &[0.0; 128], &[0], 1).unwrap_err();
+        assert!(
+            e.to_string().contains("h: expected 0 values, got 128"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_backend_with_other_outputs_than_the_card_is_refused_at_load() {
+        let e = policy(Mock {
+            feed_forward: true,
+            state: true,
+            ..Mock::default()
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("the backend returned 5 outputs, expected 4 (direction, speed, sf, tp)"),
+            "{e}"
+        );
+        let e = policy(Mock {
+            flat: true,
+            short: true,
+            ..Mock::default()
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("output q has 3059 values, expected 1 x 3060"),
+            "{e}"
+        );
     }
 }

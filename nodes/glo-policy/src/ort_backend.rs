@@ -10,7 +10,7 @@ use ort::session::Session;
 use ort::value::{TensorElementType, TensorRef, ValueType};
 
 use crate::backend::Backend;
-use crate::card::{ModelCard, HEADS};
+use crate::card::{ModelCard, AGENT_INPUT, OBS_INPUT, STATE_INPUT};
 use crate::error::PolicyError;
 
 const NAME: &str = "ort";
@@ -60,10 +60,14 @@ pub fn load_runtime(
     }
 }
 
-/// One ONNX Runtime session of an actor file. `Session::run` takes `&mut self`, so the session
+/// One ONNX Runtime session of a policy file. `Session::run` takes `&mut self`, so the session
 /// sits behind a mutex; the agents of one policy share it.
 pub struct OrtBackend {
     session: Mutex<Session>,
+    /// Whether the graph takes the recurrent state `h`.
+    recurrent: bool,
+    /// The outputs to return, in the card's order (its heads, then `h_next` if recurrent).
+    outputs: Vec<String>,
 }
 
 fn tensor_of(v: &ValueType) -> Option<(TensorElementType, Vec<i64>)> {
@@ -75,7 +79,8 @@ fn tensor_of(v: &ValueType) -> Option<(TensorElementType, Vec<i64>)> {
 
 impl OrtBackend {
     /// Opens `onnx` with the library `lib` and checks that its inputs and outputs are the
-    /// card's: names, element types, and every dimension but the (dynamic) batch.
+    /// card's (its heads, and `h`/`h_next` exactly when it declares a recurrent state): names,
+    /// element types, and every dimension but the (dynamic) batch.
     pub fn load(lib: &Path, onnx: &Path, card: &ModelCard) -> Result<OrtBackend, PolicyError> {
         let (env, build_info) = load_runtime(lib)?;
         let load_err = |message: String| PolicyError::Load {
@@ -96,37 +101,31 @@ impl OrtBackend {
             path: onnx.to_path_buf(),
             message,
         };
-        let nvec = card.nvec();
-        let want_in: [(&str, TensorElementType, Vec<i64>); 3] = [
-            (
-                "obs",
-                TensorElementType::Float32,
-                vec![-1, card.observation.dim as i64],
-            ),
-            (
-                "h",
-                TensorElementType::Float32,
-                vec![-1, card.hidden as i64],
-            ),
-            ("agent", TensorElementType::Int64, vec![-1]),
-        ];
-        let want_out: Vec<(&str, TensorElementType, Vec<i64>)> = HEADS
-            .iter()
-            .zip(nvec)
-            .map(|(h, n)| (*h, TensorElementType::Float32, vec![-1, n as i64]))
-            .chain([(
-                "h_next",
-                TensorElementType::Float32,
-                vec![-1, card.hidden as i64],
-            )])
+        let want_in: Vec<(String, TensorElementType, Vec<i64>)> = card
+            .expected_inputs()
+            .into_iter()
+            .map(|(name, size)| {
+                let ty = if name == AGENT_INPUT {
+                    TensorElementType::Int64
+                } else {
+                    TensorElementType::Float32
+                };
+                let shape = std::iter::once(-1).chain(size.map(|s| s as i64)).collect();
+                (name.to_string(), ty, shape)
+            })
+            .collect();
+        let want_out: Vec<(String, TensorElementType, Vec<i64>)> = card
+            .expected_outputs()
+            .into_iter()
+            .map(|(name, n)| (name, TensorElementType::Float32, vec![-1, n as i64]))
             .collect();
         for (kind, outlets, want) in [
             ("input", session.inputs(), &want_in[..]),
             ("output", session.outputs(), &want_out[..]),
         ] {
             let names: Vec<&str> = outlets.iter().map(|o| o.name()).collect();
-            if names.len() != want.len() || want.iter().any(|w| !names.contains(&w.0)) {
-                let expected: Vec<&str> = want.iter().map(|w| w.0).collect();
+            if names.len() != want.len() || want.iter().any(|w| !names.contains(&w.0.as_str())) {
+                let expected: Vec<&str> = want.iter().map(|w| w.0.as_str()).collect();
                 return Err(iface(format!(
                     "{kind}s are {names:?}, expected {expected:?}"
                 )));
@@ -153,6 +152,8 @@ impl OrtBackend {
         tracing::debug!(onnx = %onnx.display(), library = %lib.display(), %build_info, "ONNX Runtime session ready");
         Ok(OrtBackend {
             session: Mutex::new(session),
+            recurrent: card.recurrent.is_some(),
+            outputs: want_out.into_iter().map(|w| w.0).collect(),
         })
     }
 }
@@ -168,28 +169,32 @@ impl Backend for OrtBackend {
         h: &[f32],
         agent: &[i64],
         batch: usize,
-    ) -> Result<[Vec<f32>; 5], PolicyError> {
+    ) -> Result<Vec<Vec<f32>>, PolicyError> {
         let err = |e: ort::Error| PolicyError::Run {
             backend: NAME,
             message: e.to_string(),
         };
         let obs_dim = obs.len() / batch.max(1);
         let hidden = h.len() / batch.max(1);
-        let inputs = ort::inputs![
-            "obs" => TensorRef::from_array_view(([batch, obs_dim], obs)).map_err(err)?,
-            "h" => TensorRef::from_array_view(([batch, hidden], h)).map_err(err)?,
-            "agent" => TensorRef::from_array_view(([batch], agent)).map_err(err)?,
-        ];
+        let obs_t = TensorRef::from_array_view(([batch, obs_dim], obs)).map_err(err)?;
+        let agent_t = TensorRef::from_array_view(([batch], agent)).map_err(err)?;
         let mut session = self.session.lock().unwrap_or_else(|p| p.into_inner());
-        let out = session.run(inputs).map_err(err)?;
-        let mut res: [Vec<f32>; 5] = Default::default();
-        for (slot, name) in res.iter_mut().zip(HEADS.iter().chain(&["h_next"])) {
-            let value = out.get(name).ok_or_else(|| PolicyError::Run {
+        let out = if self.recurrent {
+            let h_t = TensorRef::from_array_view(([batch, hidden], h)).map_err(err)?;
+            session
+                .run(ort::inputs![OBS_INPUT => obs_t, STATE_INPUT => h_t, AGENT_INPUT => agent_t])
+        } else {
+            session.run(ort::inputs![OBS_INPUT => obs_t, AGENT_INPUT => agent_t])
+        }
+        .map_err(err)?;
+        let mut res = Vec::with_capacity(self.outputs.len());
+        for name in &self.outputs {
+            let value = out.get(name.as_str()).ok_or_else(|| PolicyError::Run {
                 backend: NAME,
                 message: format!("no output {name}"),
             })?;
             let (_, data) = value.try_extract_tensor::<f32>().map_err(err)?;
-            *slot = data.to_vec();
+            res.push(data.to_vec());
         }
         Ok(res)
     }

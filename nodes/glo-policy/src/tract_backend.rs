@@ -1,5 +1,5 @@
-//! The tract backend (pure Rust, `tract-onnx`): handles the ONNX GRU torch exports at
-//! opset 17. The graph is typed with a symbolic batch `B` and optimised once; each batch
+//! The tract backend (pure Rust, `tract-onnx`): handles the torch exports at opset 17 (the GRU
+//! actors, and feed-forward and flat-head policies). The graph is typed with a symbolic batch `B` and optimised once; each batch
 //! size gets its own plan (the symbolic graph concretised to that size and optimised again),
 //! built on first use and cached, so an agent (batch 1) and a batch run share nothing mutable.
 
@@ -10,22 +10,25 @@ use std::sync::{Arc, Mutex};
 use tract_onnx::prelude::*;
 
 use crate::backend::Backend;
-use crate::card::{ModelCard, HEADS};
+use crate::card::{ModelCard, AGENT_INPUT};
 use crate::error::PolicyError;
 
 const NAME: &str = "tract";
 
 type Plan = Arc<TypedRunnableModel>;
 
-/// An actor file loaded into tract.
+/// A policy file loaded into tract.
 pub struct TractBackend {
     path: PathBuf,
     /// The typed, decluttered graph with the symbolic batch.
     typed: TypedModel,
     batch: Symbol,
-    /// Input positions of obs, h, agent; output positions of the heads and h_next.
-    input_order: [usize; 3],
-    output_order: [usize; 5],
+    /// Input positions of the card's inputs (obs, h if recurrent, agent), in that order.
+    input_order: Vec<usize>,
+    /// Output positions of the card's outputs (its heads, then h_next if recurrent).
+    output_order: Vec<usize>,
+    /// Whether the graph takes the recurrent state `h`.
+    recurrent: bool,
     plans: Mutex<HashMap<usize, Plan>>,
 }
 
@@ -35,8 +38,9 @@ fn msg(e: impl std::fmt::Display) -> String {
 }
 
 impl TractBackend {
-    /// Loads `onnx`, fixes its input facts to the card's interface with a symbolic batch, and
-    /// checks its output facts (names, f32, `[batch, n]`).
+    /// Loads `onnx`, fixes its input facts to the card's interface with a symbolic batch (`h`
+    /// only when the card declares a recurrent state), and checks its output facts (the card's
+    /// heads and `h_next`: names, f32, `[batch, n]`).
     pub fn load(onnx: &Path, card: &ModelCard) -> Result<TractBackend, PolicyError> {
         let load_err = |message: String| PolicyError::Load {
             backend: NAME,
@@ -68,43 +72,36 @@ impl TractBackend {
             &model,
         );
         let position = |names: &[String], want: &[&str], kind: &str| {
+            let refuse = || iface(format!("{kind}s are {names:?}, expected {want:?}"));
             if names.len() != want.len() {
-                return Err(iface(format!("{kind}s are {names:?}, expected {want:?}")));
+                return Err(refuse());
             }
             want.iter()
-                .map(|w| {
-                    names
-                        .iter()
-                        .position(|n| n == w)
-                        .ok_or_else(|| iface(format!("{kind}s are {names:?}, expected {want:?}")))
-                })
+                .map(|w| names.iter().position(|n| n == w).ok_or_else(refuse))
                 .collect::<Result<Vec<usize>, PolicyError>>()
         };
-        let ins = position(&in_names, &["obs", "h", "agent"], "input")?;
-        let outs = position(
-            &out_names,
-            &[HEADS[0], HEADS[1], HEADS[2], HEADS[3], "h_next"],
-            "output",
-        )?;
-        let facts: [InferenceFact; 3] = [
-            f32::fact(&[batch.to_dim(), card.observation.dim.to_dim()]).into(),
-            f32::fact(&[batch.to_dim(), card.hidden.to_dim()]).into(),
-            i64::fact(&[batch.to_dim()]).into(),
-        ];
-        for (fact, &ix) in facts.into_iter().zip(&ins) {
+        let want_in = card.expected_inputs();
+        let want_out = card.expected_outputs();
+        let in_want: Vec<&str> = want_in.iter().map(|w| w.0).collect();
+        let out_want: Vec<&str> = want_out.iter().map(|w| w.0.as_str()).collect();
+        let ins = position(&in_names, &in_want, "input")?;
+        let outs = position(&out_names, &out_want, "output")?;
+        for (&(name, size), &ix) in want_in.iter().zip(&ins) {
+            let shape: Vec<TDim> = std::iter::once(batch.to_dim())
+                .chain(size.map(|s| s.to_dim()))
+                .collect();
+            let fact: InferenceFact = if name == AGENT_INPUT {
+                i64::fact(&shape).into()
+            } else {
+                f32::fact(&shape).into()
+            };
             model = model.with_input_fact(ix, fact).map_err(|e| iface(msg(e)))?;
         }
         let typed = model
             .into_typed()
             .and_then(|m| m.into_decluttered())
             .map_err(|e| iface(msg(e)))?;
-        let nvec = card.nvec();
-        for (k, &ix) in outs.iter().enumerate() {
-            let (name, n) = if k < 4 {
-                (HEADS[k], nvec[k])
-            } else {
-                ("h_next", card.hidden)
-            };
+        for ((name, n), &ix) in want_out.iter().zip(&outs) {
             let fact = typed.output_fact(ix).map_err(|e| iface(msg(e)))?;
             let dims = fact.shape.dims();
             let fits = fact.datum_type == f32::datum_type()
@@ -121,8 +118,9 @@ impl TractBackend {
             path: onnx.to_path_buf(),
             typed,
             batch,
-            input_order: [ins[0], ins[1], ins[2]],
-            output_order: [outs[0], outs[1], outs[2], outs[3], outs[4]],
+            input_order: ins,
+            output_order: outs,
+            recurrent: card.recurrent.is_some(),
             plans: Mutex::new(HashMap::new()),
         })
     }
@@ -160,30 +158,30 @@ impl Backend for TractBackend {
         h: &[f32],
         agent: &[i64],
         batch: usize,
-    ) -> Result<[Vec<f32>; 5], PolicyError> {
+    ) -> Result<Vec<Vec<f32>>, PolicyError> {
         let err = |e: TractError| PolicyError::Run {
             backend: NAME,
             message: msg(e),
         };
         let plan = self.plan(batch)?;
         let obs_dim = obs.len() / batch.max(1);
-        let hidden = h.len() / batch.max(1);
-        let tensors = [
-            Tensor::from_shape(&[batch, obs_dim], obs).map_err(err)?,
-            Tensor::from_shape(&[batch, hidden], h).map_err(err)?,
-            Tensor::from_shape(&[batch], agent).map_err(err)?,
-        ];
-        let mut slots: [Option<Tensor>; 3] = Default::default();
+        let mut tensors = vec![Tensor::from_shape(&[batch, obs_dim], obs).map_err(err)?];
+        if self.recurrent {
+            let hidden = h.len() / batch.max(1);
+            tensors.push(Tensor::from_shape(&[batch, hidden], h).map_err(err)?);
+        }
+        tensors.push(Tensor::from_shape(&[batch], agent).map_err(err)?);
+        let mut slots: Vec<Option<Tensor>> = vec![None; self.input_order.len()];
         for (t, &ix) in tensors.into_iter().zip(&self.input_order) {
             slots[ix] = Some(t);
         }
         let inputs: TVec<TValue> = slots
             .into_iter()
-            .map(|t| t.expect("three distinct input positions").into_tvalue())
+            .map(|t| t.expect("distinct input positions").into_tvalue())
             .collect();
         let out = plan.run(inputs).map_err(err)?;
-        let mut res: [Vec<f32>; 5] = Default::default();
-        for (slot, &ix) in res.iter_mut().zip(&self.output_order) {
+        let mut res = Vec::with_capacity(self.output_order.len());
+        for &ix in &self.output_order {
             let t = out.get(ix).ok_or_else(|| PolicyError::Run {
                 backend: NAME,
                 message: format!("the plan returned {} outputs", out.len()),
@@ -192,7 +190,7 @@ impl Backend for TractBackend {
                 .try_as_plain_ram()
                 .and_then(|v| v.as_slice::<f32>().map(<[f32]>::to_vec))
                 .map_err(err)?;
-            *slot = data;
+            res.push(data);
         }
         Ok(res)
     }

@@ -8,9 +8,12 @@ use std::sync::Arc;
 
 use glo_model::association;
 use glo_model::channel::{self, GainMatrix};
+use glo_model::config::{sf_index, tp_index};
 use glo_model::lora::LinkMetrics;
 use glo_model::nalgebra::Vector2;
-use glo_model::{energy, propulsion, Action, BatchEnv, Env, Model};
+use glo_model::{
+    energy, propulsion, Action, BatchEnv, Env, EpisodeSummary, MetricValue, Model, EPISODE_METRICS,
+};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -156,6 +159,38 @@ struct PyBatchEnv {
     inner: BatchEnv,
 }
 
+/// The `info` key of an episode metric once its episode has finished.
+fn final_key(name: &str) -> String {
+    format!("final_{name}")
+}
+
+/// The `info` key of the number of episodes an environment has finished.
+const EPISODES_DONE: &str = "episodes_done";
+
+/// A real metric's value (a count as a real number).
+fn real(v: MetricValue) -> f64 {
+    match v {
+        MetricValue::Real(x) => x,
+        MetricValue::Count(c) => c as f64,
+    }
+}
+
+/// A count metric's value (a real number truncated towards zero).
+fn count(v: MetricValue) -> u64 {
+    match v {
+        MetricValue::Real(x) => x as u64,
+        MetricValue::Count(c) => c,
+    }
+}
+
+/// The episode metrics as Python sees them: (name, `info` key, doc) for each, in order.
+fn episode_metrics() -> Vec<(&'static str, String, &'static str)> {
+    EPISODE_METRICS
+        .iter()
+        .map(|m| (m.name, final_key(m.name), m.doc))
+        .collect()
+}
+
 fn array<'py, T: numpy::Element + Copy>(
     py: Python<'py>,
     data: &[T],
@@ -193,26 +228,21 @@ impl PyBatchEnv {
         info.set_item("p_prop_w", array(py, &b.p_prop_w, &nu)?)?;
         info.set_item("collision", array(py, &b.collision, &nu)?)?;
         info.set_item("d_cs_m", array(py, &b.d_cs_m, &nu)?)?;
-        info.set_item(
-            "final_ee_mbit_per_j",
-            array(py, &b.final_ee_mbit_per_j, &[n])?,
-        )?;
-        info.set_item(
-            "final_ee_global_mbit_per_j",
-            array(py, &b.final_ee_global_mbit_per_j, &[n])?,
-        )?;
-        info.set_item("final_reward_sum", array(py, &b.final_reward_sum, &[n])?)?;
-        info.set_item(
-            "final_associated_mean",
-            array(py, &b.final_associated_mean, &[n])?,
-        )?;
-        info.set_item(
-            "final_ed_tx_power_w",
-            array(py, &b.final_ed_tx_power_w, &[n])?,
-        )?;
-        info.set_item("final_collisions", array(py, &b.final_collisions, &[n])?)?;
-        info.set_item("final_arrived", array(py, &b.final_arrived, &[n])?)?;
-        info.set_item("episodes_done", array(py, &b.episodes_done, &[n])?)?;
+        for m in EPISODE_METRICS {
+            let key = final_key(m.name);
+            // A metric's kind is fixed by its definition: read it off an empty summary.
+            match (m.get)(&EpisodeSummary::default()) {
+                MetricValue::Real(_) => {
+                    let v: Vec<f64> = b.finals.iter().map(|s| real((m.get)(s))).collect();
+                    info.set_item(key, array(py, &v, &[n])?)?;
+                }
+                MetricValue::Count(_) => {
+                    let v: Vec<u64> = b.finals.iter().map(|s| count((m.get)(s))).collect();
+                    info.set_item(key, array(py, &v, &[n])?)?;
+                }
+            }
+        }
+        info.set_item(EPISODES_DONE, array(py, &b.episodes_done, &[n])?)?;
         let out = (
             obs,
             state,
@@ -430,13 +460,14 @@ impl PyEnv {
         info.set_item("collision", PyArray1::from_slice(py, &s.collision))?;
         info.set_item("d_cs_m", PyArray1::from_slice(py, &s.d_cs_m))?;
         if s.done {
-            let sum = self.inner.summary();
-            info.set_item("final_ee_mbit_per_j", sum.ee_mbit_per_j)?;
-            info.set_item("final_ee_global_mbit_per_j", sum.ee_global_mbit_per_j)?;
-            info.set_item("final_reward_sum", sum.reward_sum)?;
-            info.set_item("final_associated_mean", sum.associated_mean)?;
-            info.set_item("final_collisions", sum.collisions)?;
-            info.set_item("final_arrived", sum.arrived)?;
+            for (name, v) in self.inner.summary().metrics() {
+                match v {
+                    MetricValue::Real(x) => info.set_item(final_key(name), x)?,
+                    MetricValue::Count(c) => info.set_item(final_key(name), c)?,
+                }
+            }
+            // As in the batch: the episodes finished, counting from episode 0.
+            info.set_item(EPISODES_DONE, self.inner.episode() + 1)?;
         }
         let (obs, state) = self.obs_state(py)?;
         let out = (
@@ -646,10 +677,9 @@ fn link_metrics<'py>(
     let mut tp_idx = Vec::with_capacity(n_u);
     for u in 0..n_u {
         sf_idx.push(
-            m.link
-                .spreading_factors
-                .iter()
-                .position(|&s| i64::from(s) == sf[u])
+            u8::try_from(sf[u])
+                .ok()
+                .and_then(|s| sf_index(&m.link.spreading_factors, s))
                 .ok_or_else(|| {
                     value_error(format!(
                         "sf[{u}] = {} is not one of {:?}",
@@ -657,18 +687,12 @@ fn link_metrics<'py>(
                     ))
                 })?,
         );
-        tp_idx.push(
-            m.link
-                .tp_dbm
-                .iter()
-                .position(|&p| p == tp[u])
-                .ok_or_else(|| {
-                    value_error(format!(
-                        "tp_dbm[{u}] = {} is not one of {:?}",
-                        tp[u], m.link.tp_dbm
-                    ))
-                })?,
-        );
+        tp_idx.push(tp_index(&m.link.tp_dbm, tp[u]).ok_or_else(|| {
+            value_error(format!(
+                "tp_dbm[{u}] = {} is not one of {:?}",
+                tp[u], m.link.tp_dbm
+            ))
+        })?);
     }
     let mut links = LinkMetrics::new(n_u, n_v);
     links.compute(&m.link, &g, &a, &sf_idx, &tp_idx);
@@ -711,6 +735,22 @@ fn preset_overrides(name: &str) -> PyResult<Vec<String>> {
         .collect())
 }
 
+/// The `key=value` overrides of a named ablation (Sec. VII-D: `fixed-sf`, `static`, ...).
+#[pyfunction]
+fn ablation_overrides(name: &str) -> PyResult<Vec<String>> {
+    Ok(glo_model::config::ablation(name)
+        .map_err(value_error)?
+        .iter()
+        .map(|k| k.to_string())
+        .collect())
+}
+
+/// The names of the ablations.
+#[pyfunction]
+fn ablation_names() -> Vec<&'static str> {
+    glo_model::config::ABLATIONS.iter().map(|(n, _)| *n).collect()
+}
+
 /// The names of the reward/observation presets.
 #[pyfunction]
 fn preset_names() -> Vec<&'static str> {
@@ -730,9 +770,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(propulsion_power, m)?)?;
     m.add_function(wrap_pyfunction!(preset_overrides, m)?)?;
     m.add_function(wrap_pyfunction!(preset_names, m)?)?;
+    m.add_function(wrap_pyfunction!(ablation_overrides, m)?)?;
+    m.add_function(wrap_pyfunction!(ablation_names, m)?)?;
     m.add(
         "OBSERVATION_VERSION",
         glo_model::observation::OBSERVATION_VERSION,
     )?;
+    m.add("EPISODE_METRICS", episode_metrics())?;
+    m.add("EPISODES_DONE", EPISODES_DONE)?;
     Ok(())
 }

@@ -8,9 +8,12 @@ equation of the paper.
 - ``glo/UavLora-v0``: a Gymnasium registration in the form EPyMARL's ``gymma`` wrapper takes.
 - ``glo_env.model``: the model's primitives (LoS probability, path loss, gains, association,
   link metrics, propulsion power) on numpy arrays.
+- ``EPISODE_METRICS``: the figures of a finished episode, ``(name, info key, doc)`` each, in
+  order (glo-model's list); a step that ends an episode carries ``info[key]`` for each, and
+  ``info[EPISODES_DONE]``, the number of episodes finished.
 """
 
-from ._core import OBSERVATION_VERSION, Scenario, preset_names, preset_overrides
+from ._core import EPISODE_METRICS, EPISODES_DONE, OBSERVATION_VERSION, Scenario, ablation_names, ablation_overrides, preset_names, preset_overrides
 from .scenario import make_scenario
 from .vec_env import VecEnv
 from .pettingzoo_env import ParallelEnv
@@ -20,8 +23,12 @@ from .gym_env import UavLoraEnv, register_envs
 register_envs()
 
 __all__ = [
+    "EPISODE_METRICS",
+    "EPISODES_DONE",
     "OBSERVATION_VERSION",
     "Scenario",
+    "ablation_names",
+    "ablation_overrides",
     "preset_names",
     "preset_overrides",
     "make_scenario",

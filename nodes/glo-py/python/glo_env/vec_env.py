@@ -30,9 +30,11 @@ class VecEnv:
     ``[n, U, 4]`` (direction, speed, SF, TP indices) or flat Discrete ``[n, U]``.
     An environment whose episode ends is reset at once: its row of ``obs`` and ``state`` is
     then the first observation of its next episode, and ``info["final_*"][i]`` hold the ended
-    episode's figures. ``info`` carries the step's figures as arrays: ``ee_sys``, ``ee_global``,
-    ``team_reward`` [n]; ``rate_bps``, ``ed_power_w``, ``ed_tx_power_w``, ``associated``,
-    ``decoded``, ``p_prop_w``, ``collision``, ``d_cs_m`` [n, U].
+    episode's figures (one per entry of ``glo_env.EPISODE_METRICS``; ``info["episodes_done"]``
+    counts the episodes each environment has finished). ``info`` carries the step's figures as
+    arrays: ``ee_sys``, ``ee_global``, ``team_reward`` [n]; ``rate_bps``, ``ed_power_w``,
+    ``ed_tx_power_w``, ``associated``, ``decoded``, ``p_prop_w``, ``collision``, ``d_cs_m``
+    [n, U].
 
     Environment i follows the random streams of environment index i, so ``VecEnv`` env 0 and a
     ``ParallelEnv`` with the same scenario give the same episodes for the same actions.

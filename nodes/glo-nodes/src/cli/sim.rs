@@ -1,0 +1,125 @@
+//! The command line of `sim_node` (and `glo node sim`): the ground truth of a GLo mission (see
+//! `crate::sim`).
+
+use std::ffi::OsString;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+use crate::config::NodeArgs;
+use crate::sim::{self, SimOptions};
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use glo_model::Model;
+use glo_ros::dds;
+use glo_ros::topics::Topics;
+
+#[derive(Parser)]
+#[command(
+    name = "sim_node",
+    version,
+    about = "GLo sim node: owns the ground truth of a mission (ED layout, UAV kinematics, \
+             channel, metrics) and publishes it over DDS as ROS 2 topics",
+    long_about = "GLo sim node: owns the ground truth of a mission.\n\n\
+        Publishes /eds once, and every step /clock, /uavN/pose, /uavN/status and /gains; flies \
+        each UAV towards its /uavN/setpoint under the model's constraints with the SF and TP of \
+        /uavN/lora_config and the assignment of /association; publishes /metrics. By default it \
+        runs in lock step (a step completes when the association and every gateway have \
+        answered, so runs are exactly reproducible); --realtime paces steps at dt.\n\n\
+        At the end it prints the mission summary as JSON on stdout (the same fields as \
+        `glo episode --json`). Logs go to stderr (RUST_LOG)."
+)]
+pub(super) struct Cli {
+    #[command(flatten)]
+    node: NodeArgs,
+    /// Pace steps at dt (real time) with the latest answers instead of lock step.
+    #[arg(long)]
+    realtime: bool,
+    /// Lock step: seconds to wait for one step's answers before failing.
+    #[arg(long, value_name = "S")]
+    step_timeout_s: Option<f64>,
+    /// Seconds to stay up after the last step, so that readers get the final samples.
+    #[arg(long, value_name = "S", default_value_t = 0.5)]
+    linger_s: f64,
+    /// Write each step's latency (gains out -> last answer in), microseconds, as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    latency_out: Option<PathBuf>,
+    /// Play each UAV's autopilot over MAVLink as PX4 does (see crate::vehicle): UAV N's
+    /// link at this URL with the port + N, e.g. udpout:127.0.0.1:14540 towards gateways on
+    /// udpin:0.0.0.0:14540 + N. The setpoints then come over MAVLink, not /uavN/setpoint.
+    #[arg(long, value_name = "URL")]
+    mavlink_vehicle: Option<String>,
+    /// MAVLink 2 signing key file of the vehicles (64 hex digits or a passphrase).
+    #[arg(long, value_name = "FILE")]
+    mavlink_signing_key: Option<PathBuf>,
+    /// Also write the summary JSON to this file.
+    #[arg(long, value_name = "FILE.json")]
+    summary_out: Option<PathBuf>,
+}
+
+/// `sim_node`'s `main` on `args` (the first is the program name): parses them, runs the node
+/// and gives the binary's exit code (see the module documentation of `cli`).
+pub fn main_from<I, T>(args: I) -> ExitCode
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    super::exit_code(super::Node::Sim.status_from(args))
+}
+
+/// The node's body, once its flags are parsed.
+pub(super) fn run(cli: Cli) -> Result<()> {
+    let r = cli.node.resolve()?;
+    // The suite's one scenario: as the gateways resolve it (a policy card's when [gateway]
+    // policy is an ONNX file and no scenario file is given).
+    let model = Arc::new(Model::new(r.scenario.load_for(&r.policy(None)?)?)?);
+    let timeout = cli
+        .step_timeout_s
+        .or(r.file.suite.step_timeout_s)
+        .unwrap_or(30.0);
+    if !(timeout.is_finite() && timeout > 0.0 && cli.linger_s.is_finite() && cli.linger_s >= 0.0) {
+        bail!("--step-timeout-s must be > 0 and --linger-s >= 0");
+    }
+    let opts = SimOptions {
+        realtime: cli.realtime || r.file.suite.realtime.unwrap_or(false),
+        step_timeout: Duration::from_secs_f64(timeout),
+        linger: Duration::from_secs_f64(cli.linger_s),
+        latency_out: cli.latency_out,
+        vehicles: match cli.mavlink_vehicle.or(r.file.suite.mavlink_vehicle.clone()) {
+            Some(base) => {
+                let key = cli
+                    .mavlink_signing_key
+                    .or(r.file.suite.mavlink_signing_key.clone())
+                    .as_deref()
+                    .map(crate::mavlink_link::read_signing_key)
+                    .transpose()?;
+                let urls = (0..model.n_uavs())
+                    .map(|u| crate::config::mavlink_url_for(&base, u))
+                    .collect::<Result<Vec<_>>>()?;
+                Some((urls, key))
+            }
+            None => None,
+        },
+    };
+    let topics = Topics::new(&r.namespace, model.steps())?;
+    let report = dds::run_node(
+        r.domain_id,
+        r.loopback,
+        &topics.namespace,
+        "sim",
+        async |node| sim::run(model, &topics, node, &opts).await,
+    )?;
+    let json = serde_json::to_string_pretty(&report)?;
+    if let Some(p) = &cli.summary_out {
+        std::fs::write(p, &json).with_context(|| format!("writing {}", p.display()))?;
+    }
+    // Not println!, which panics when the reader is gone (glo killed): a closed stdout is an
+    // error of this run, reported on stderr.
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{json}")
+        .and_then(|()| out.flush())
+        .context("writing the mission summary to stdout (is its reader gone?)")?;
+    Ok(())
+}

@@ -1,0 +1,72 @@
+//! The QoS profiles of the suite's topics; the topic table (`topics`) names each topic's.
+//!
+//! - **latched** (`/eds`): reliable, transient local, keep last 1. Sent once; every late joiner
+//!   (a gateway that restarts, `ros2 topic echo`, a recorder) still gets the ED layout.
+//! - **step** (poses, status, gains, association, associated EDs, setpoints, LoRa configs,
+//!   metrics): reliable, transient local, keep last T + 1 (one whole mission). Lock step needs
+//!   every sample of a step delivered (reliable), and a node that joins or matches late must
+//!   still get the step that is waiting on it (transient local), or the suite would deadlock at
+//!   start-up. Keeping the whole mission lets a recorder (or `ros2 topic echo
+//!   --qos-durability transient_local`) that matches late still get every step from t = 0.
+//!   Nodes act on the newest complete step only, so the history never makes them act on stale
+//!   data. Volatile ROS 2 subscribers (the `ros2 topic echo` default) match these writers.
+//! - **clock** (`/clock`): best effort, volatile, keep last 1, as rclcpp's `ClockQoS`: only the
+//!   newest time matters.
+
+use ros2_client::qos::{Durability, History, WhenFull};
+use ros2_client::QosProfile;
+
+/// Depth of the step topics' history for a mission of `steps` steps: T + 1 samples (steps
+/// 0..=T), at least 10 and at most 100,000.
+pub fn step_depth(steps: usize) -> usize {
+    (steps + 1).clamp(10, 100_000)
+}
+
+/// `/eds`: reliable, transient local, keep last 1.
+pub fn latched() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth: 1 })
+}
+
+/// Per-step topics of a mission of `steps` steps: reliable, transient local, keep last
+/// `step_depth(steps)`.
+pub fn step(steps: usize) -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast {
+            depth: step_depth(steps),
+        })
+}
+
+/// `/clock`: best effort, volatile, keep last 1.
+pub fn clock() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_best_effort()
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 1 })
+}
+
+/// Which of the suite's QoS profiles a topic uses (a column of the topic table).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum QosKind {
+    /// `clock()`: best effort, volatile, keep last 1.
+    Clock,
+    /// `latched()`: reliable, transient local, keep last 1.
+    Latched,
+    /// `step(steps)`: reliable, transient local, keep last T + 1.
+    Step,
+}
+
+impl QosKind {
+    /// The profile for a mission of `steps` steps.
+    pub fn profile(self, steps: usize) -> QosProfile {
+        match self {
+            QosKind::Clock => clock(),
+            QosKind::Latched => latched(),
+            QosKind::Step => step(steps),
+        }
+    }
+}

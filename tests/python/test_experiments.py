@@ -1,0 +1,108 @@
+"""glo-experiments: runs keyed by their full spec, every figure regenerated at the smoke budget
+through Ray, and a killed sweep finishing only its missing runs.
+
+The smoke budget is a pipeline check (40-step episodes, one update per run): these tests assert
+what the pipeline does (files, keys, resumption, figures equal to their runs' results), not how
+well anything learns."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("ray")
+
+from glo_train.experiments.budgets import budget  # noqa: E402
+from glo_train.experiments.figures import FIGURES, all_specs, interval  # noqa: E402
+from glo_train.experiments.runs import RunSpec  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+GLO = ROOT / "target" / "release" / "glo"
+CLI = [sys.executable, "-m", "glo_train.experiments.cli"]
+
+
+def test_a_run_is_keyed_by_its_full_spec():
+    a = RunSpec("mappo", {"seed": 7, "eds": 20}, (2001,))
+    # Spelling out a default is the same run; changing any value is another.
+    assert a.key() == RunSpec("mappo", {"seed": 7, "eds": 20, "lr": 1e-3}, (2001,)).key()
+    assert a.key() != RunSpec("mappo", {"seed": 7, "eds": 20, "lr": 3e-4}, (2001,)).key()
+    assert a.key() != RunSpec("mappo", {"seed": 7, "eds": 20}, (2002,)).key()
+    assert a.key() != RunSpec("ippo", {"seed": 7, "eds": 20}, (2001,)).key()
+
+
+def test_every_figure_has_the_heuristic_and_random_and_its_seeds():
+    b = budget("medium")
+    for name, make in FIGURES.items():
+        specs = all_specs(make(b))
+        learners = {s.learner for s in specs}
+        if name != "fig6":
+            assert {"heuristic", "random"} <= learners, name
+        for s in specs:
+            if s.learner not in ("heuristic", "random"):
+                assert s.config["total_steps"] == b.steps and s.config["seed"] in b.seeds
+            assert list(s.test_seeds) == list(range(2001, 2011))
+
+
+def test_interval_is_the_student_t_half_width():
+    m, h = interval([1.0, 2.0, 3.0])
+    # mean 2, sample std 1, t(0.975, 2) = 4.303: 4.303 / sqrt(3) = 2.484.
+    assert m == 2.0 and abs(h - 2.4843) < 1e-3
+
+
+@pytest.mark.skipif(not GLO.exists(), reason="needs the release build of glo (cargo build --release)")
+def test_smoke_figures_regenerate_and_a_killed_sweep_finishes_only_the_missing_runs(tmp_path):
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    out = tmp_path / "smoke"
+    # Start the Fig. 9 sweep and kill it once its first runs have finished.
+    p = subprocess.Popen([*CLI, "fig9", "--budget", "smoke", "--out", str(out)], cwd=ROOT, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    deadline = time.time() + 600
+    try:
+        while time.time() < deadline and len(list(out.glob("runs/*/result.json"))) < 3:
+            time.sleep(0.5)
+    finally:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+    first = {f.parent.name: f.stat().st_mtime_ns for f in out.glob("runs/*/result.json")}
+    assert len(first) >= 3
+    total = len({s.name() for s in all_specs(FIGURES["fig9"](budget("smoke")))})
+    assert len(first) < total, "the sweep finished before it was killed; nothing to resume"
+    r = subprocess.run([*CLI, "fig9", "--budget", "smoke", "--out", str(out)], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    log = r.stdout + r.stderr
+    assert f"{total} runs: {len(first)} finished, {total - len(first)} to run" in log
+    for name, mtime in first.items():
+        assert (out / "runs" / name / "result.json").stat().st_mtime_ns == mtime, f"{name} was run again"
+    assert len(list(out.glob("runs/*/result.json"))) == total
+    # The figure's CSV is its runs' results: the heuristic's EE under no ablation, re-derived.
+    rows = list(csv.DictReader(open(out / "fig9" / "fig9.csv")))
+    heur = [s for s in all_specs(FIGURES["fig9"](budget("smoke"))) if s.learner == "heuristic" and not s.config["sets"][2:]]
+    res = json.loads((out / "runs" / heur[0].name() / "result.json").read_text())
+    want = sum(v["ee_global_mbit_per_j"] for v in res["per_seed"].values()) / len(res["per_seed"])
+    got = [r for r in rows if r["series"] == "heuristic" and r["x"] == "none" and r["metric"] == "ee_global_mbit_per_j"]
+    assert len(got) == 1 and abs(float(got[0]["mean"]) - want) < 1e-9
+    assert (out / "fig9" / "fig9.png").stat().st_size > 10_000
+    # A second start runs nothing.
+    r2 = subprocess.run([*CLI, "fig9", "--budget", "smoke", "--out", str(out)], cwd=ROOT, env=env,
+                        capture_output=True, text=True, timeout=300)
+    assert f"{total} runs: {total} finished, 0 to run" in r2.stdout + r2.stderr
+
+
+@pytest.mark.skipif(not GLO.exists(), reason="needs the release build of glo (cargo build --release)")
+def test_every_figure_regenerates_at_the_smoke_budget(tmp_path):
+    r = subprocess.run([*CLI, "all", "--budget", "smoke", "--out", str(tmp_path)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    for name in FIGURES:
+        assert (tmp_path / name / f"{name}.png").stat().st_size > 10_000, name
+        assert len(list(csv.DictReader(open(tmp_path / name / f"{name}.csv")))) > 0, name
+    summary = (tmp_path / "summary.md").read_text()
+    for learner in ("mappo", "ippo", "maa2c", "coma", "vdn", "qmix", "heuristic", "random"):
+        assert f"| {learner} |" in summary, learner
