@@ -23,22 +23,19 @@ import copy
 import os
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
-import numpy as np
 import torch
 from torch import nn
 
 from .. import checkpoint
 from ..actor import Actors
 from ..config import BaseConfig, hp
-from ..envs import Episodes
 from ..flat import flat_len, joint_log_probs, to_flat
 from ..heads import evaluate_actions, sample
-from ..logger import ProgressLog, postfix
+from ..loop import Progress, buffer_spec, setup
 from ..networks import ComaCritic, RunningMeanStd
 from ..returns import nstep_returns
-from ..runner import FIELDS, evaluate, run_episodes
+from ..runner import run_episodes
 from ..storage import EpisodeBuffer
 
 ALGORITHM = "COMA"
@@ -62,16 +59,8 @@ class Config(BaseConfig):
 
 def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=print, learner: str = "coma") -> dict:
     """Trains COMA; writes out/progress.csv, out/progress.jsonl, out/checkpoint.pt."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
-    np_rng = np.random.default_rng(cfg.seed)
-    envs = Episodes(cfg)
+    out, np_rng, envs, T = setup(cfg, out)
     E, U, H = envs.n, envs.u, cfg.hidden
-    T = cfg.rollout or envs.steps
-    if T != envs.steps:
-        raise ValueError(f"rollout ({cfg.rollout}) must be 0 or the episode length T = {envs.steps}: rollouts are whole episodes")
     A = flat_len(envs.nvec)
     actors = Actors(U, envs.obs_dim, envs.nvec, H, share=cfg.share_actor)
     critic = ComaCritic(envs.state_dim, envs.obs_dim, U, envs.nvec, A, cfg.critic_hidden)
@@ -81,27 +70,11 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
     opt_c = torch.optim.Adam(critic.parameters(), lr=cfg.lr)
     steps_per_update = E * T
     n_updates = max(1, cfg.total_steps // steps_per_update)
-    start_update, env_steps, wall0, history, critic_steps, last_target = 0, 0, 0.0, [], 0, 0
-    if resume:
-        ck = checkpoint.load(resume)
-        for mod, key in ((actors, "actors"), (critic, "critic"), (target, "target"), (rew_ms, "rew_ms"), (opt_a, "opt_a"), (opt_c, "opt_c")):
-            mod.load_state_dict(ck[key])
-        start_update, env_steps, wall0 = ck["update"], ck["env_steps"], ck["wall_s"]
-        history, critic_steps, last_target = ck.get("evaluations", []), ck["critic_steps"], ck["last_target"]
-        checkpoint.restore_rng(ck, np_rng)
-        log(f"resumed from {resume} at update {start_update} ({env_steps} env steps)")
-    logger = ProgressLog(out, FIELDS, n_updates * steps_per_update, env_steps, cfg.progress)
-    t0 = time.time() - wall0
-    next_eval = (env_steps // cfg.eval_every + 1) * cfg.eval_every
-    last_row: dict = {}
-    for update in range(start_update, n_updates):
-        buf = EpisodeBuffer(T, E, {
-            "obs": ((U, envs.obs_dim), torch.float32),
-            "state": ((envs.state_dim,), torch.float32),
-            "act": ((U, 4), torch.long),
-            "rew": ((U,), torch.float32),
-            "done": ((), torch.float32),
-        })
+    modules = {"actors": actors, "critic": critic, "target": target, "rew_ms": rew_ms, "opt_a": opt_a, "opt_c": opt_c}
+    prog = Progress(cfg, out, envs, steps_per_update, n_updates, learner, np_rng, resume, modules, log)
+    critic_steps, last_target = prog.extra.get("critic_steps", 0), prog.extra.get("last_target", 0)
+    for update in range(prog.start_update, n_updates):
+        buf = EpisodeBuffer(T, E, buffer_spec(envs))
         t_rollout = time.time()
         h = torch.zeros(E, U, H)
 
@@ -112,7 +85,7 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
             return a, {}
 
         final = run_episodes(envs, buf, update, act)
-        env_steps += steps_per_update
+        prog.env_steps += steps_per_update
         t_update = time.time()
         r = buf.rew.sum(-1)  # team reward [T, E]
         if cfg.standardise_rewards:
@@ -152,35 +125,14 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
         stats = {"policy_loss": float(pg.detach()), "value_loss": float(value_loss.detach()), "entropy": float(ent_mean.detach()),
                  **{f"entropy_{n}": float(e.detach().mean()) for n, e in zip(["direction", "speed", "sf", "tp"], per_head)},
                  "grad_norm": float(gn), "advantage_mean": float(adv.mean()), "q_taken_mean": float(q_taken.detach().mean())}
-        wall = time.time() - t0
-        row = {
-            "update": update + 1,
-            "env_steps": env_steps,
-            "wall_s": round(wall, 3),
-            "steps_per_s": round(env_steps / max(wall, 1e-9), 1),
-            "episodes": E,
-            "episode_return": final["reward_sum"],
-            **{k: final[k] for k in FIELDS if k != "reward_sum"},
-            "step_reward_mean": float(buf.rew.mean()),
+        row = prog.row(update, final, buf.rew)
+        row.update({
             **stats,
             "lr": cfg.lr,
-            "rollout_s": round(t_update - t_rollout, 3),
-            "update_s": round(time.time() - t_update, 3),
-        }
-        if env_steps >= next_eval or update + 1 == n_updates:
-            ev = evaluate(actors, cfg, cfg.eval_seeds)
-            row.update({f"eval_{k}": x for k, x in ev["mean"].items()})
-            history.append({"env_steps": env_steps, **ev["mean"]})
-            next_eval = (env_steps // cfg.eval_every + 1) * cfg.eval_every
-        logger.write(row, steps_per_update, postfix(row))
-        last_row = row
-        if (update + 1) % cfg.checkpoint_every == 0 or update + 1 == n_updates:
-            checkpoint.save(out / "checkpoint.pt", learner, cfg, envs, update + 1, env_steps, wall, np_rng, history,
-                            actors=actors.state_dict(), critic=critic.state_dict(), target=target.state_dict(),
-                            rew_ms=rew_ms.state_dict(), opt_a=opt_a.state_dict(), opt_c=opt_c.state_dict(),
-                            critic_steps=critic_steps, last_target=last_target)
-    logger.close()
-    return {"last": last_row, "evaluations": history}
+        })
+        prog.finish(update, row, t_rollout, t_update, actors,
+                    {**{k: m.state_dict() for k, m in modules.items()}, "critic_steps": critic_steps, "last_target": last_target})
+    return prog.close()
 
 
 def load_policy(path: str | os.PathLike) -> tuple[Actors, dict]:

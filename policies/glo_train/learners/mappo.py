@@ -23,7 +23,6 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -32,12 +31,11 @@ from torch import nn
 from .. import checkpoint
 from ..actor import Actors
 from ..config import BaseConfig, hp
-from ..envs import Episodes
 from ..heads import evaluate_actions, sample
-from ..logger import ProgressLog, postfix
+from ..loop import Progress, buffer_spec, setup
 from ..networks import Critic, ValueNorm
 from ..returns import gae
-from ..runner import FIELDS, evaluate, run_episodes
+from ..runner import run_episodes
 from ..storage import EpisodeBuffer, chunks
 
 ALGORITHM = "GLo-MAPPO"
@@ -91,16 +89,8 @@ def values(cfg: Config, critic: Critic, state: torch.Tensor, obs: torch.Tensor) 
 def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=print, learner: str = "mappo") -> dict:
     """Trains GLo-MAPPO (IPPO with ``cfg.independent``); writes out/progress.csv,
     out/progress.jsonl, out/checkpoint.pt."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
-    np_rng = np.random.default_rng(cfg.seed)
-    envs = Episodes(cfg)
+    out, np_rng, envs, T = setup(cfg, out)
     E, U, H = envs.n, envs.u, cfg.hidden
-    T = cfg.rollout or envs.steps
-    if T != envs.steps:
-        raise ValueError(f"rollout ({cfg.rollout}) must be 0 or the episode length T = {envs.steps}: rollouts are whole episodes")
     L = cfg.chunk_len
     if T % L:
         raise ValueError(f"chunk_len ({L}) must divide the episode length T = {T}")
@@ -109,43 +99,24 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
     vnorm = ValueNorm(U)
     opt_a = torch.optim.Adam(actors.parameters(), lr=cfg.lr, eps=cfg.adam_eps, foreach=True)
     opt_c = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr, eps=cfg.adam_eps, foreach=True)
+    modules = {"actors": actors, "critic": critic, "vnorm": vnorm, "opt_a": opt_a, "opt_c": opt_c}
     steps_per_update = E * T
     n_updates = max(1, cfg.total_steps // steps_per_update)
-    start_update, env_steps, wall0, history = 0, 0, 0.0, []
-    if resume:
-        ck = checkpoint.load(resume)
-        actors.load_state_dict(ck["actors"])
-        critic.load_state_dict(ck["critic"])
-        vnorm.load_state_dict(ck["vnorm"])
-        opt_a.load_state_dict(ck["opt_a"])
-        opt_c.load_state_dict(ck["opt_c"])
-        start_update, env_steps, wall0 = ck["update"], ck["env_steps"], ck["wall_s"]
-        history = ck.get("evaluations", [])
-        checkpoint.restore_rng(ck, np_rng)
-        log(f"resumed from {resume} at update {start_update} ({env_steps} env steps)")
-
-    logger = ProgressLog(out, FIELDS, n_updates * steps_per_update, env_steps, cfg.progress)
-    t0 = time.time() - wall0
-    next_eval = (env_steps // cfg.eval_every + 1) * cfg.eval_every
-    last_row: dict = {}
+    prog = Progress(cfg, out, envs, steps_per_update, n_updates, learner, np_rng, resume, modules, log)
     n_chunks = T // L
-    for update in range(start_update, n_updates):
+    for update in range(prog.start_update, n_updates):
         frac = 1.0 - update / n_updates
         if cfg.anneal_lr:
             opt_a.param_groups[0]["lr"] = frac * cfg.lr
             opt_c.param_groups[0]["lr"] = frac * cfg.critic_lr
         ent_coef = cfg.entropy_coef * (frac if cfg.entropy_anneal else 1.0)
-        buf = EpisodeBuffer(T, E, {
-            "obs": ((U, envs.obs_dim), torch.float32),
-            "state": ((envs.state_dim,), torch.float32),
-            "act": ((U, 4), torch.long),
-            "logp": ((U,), torch.float32),
-            "vraw": ((U,), torch.float32),  # the critic's outputs (normalised values) at collection
-            "val": ((U,), torch.float32),  # the same, denormalised with the statistics of that time
-            "rew": ((U,), torch.float32),
-            "done": ((), torch.float32),
-            "h": ((U, H), torch.float32),
-        })
+        buf = EpisodeBuffer(T, E, buffer_spec(
+            envs,
+            logp=((U,), torch.float32),
+            vraw=((U,), torch.float32),  # the critic's outputs (normalised values) at collection
+            val=((U,), torch.float32),  # the same, denormalised with the statistics of that time
+            h=((U, H), torch.float32),
+        ))
         # ---- rollout: one whole episode per environment (Algorithm 2, lines 6-16)
         t_rollout = time.time()
         h = torch.zeros(E, U, H)
@@ -161,7 +132,7 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
             return a, extra
 
         final = run_episodes(envs, buf, update, act)
-        env_steps += steps_per_update
+        prog.env_steps += steps_per_update
         t_update = time.time()
         # ---- GAE (eqs. 30-31); the last step of an episode is terminal (the state carries t/T)
         with torch.no_grad():
@@ -221,38 +192,17 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
         with torch.no_grad():
             y, pred = ret.flatten(), buf.val.flatten()
             explained_var = float(1 - (y - pred).var() / y.var().clamp(min=1e-8))
-        wall = time.time() - t0
-        row = {
-            "update": update + 1,
-            "env_steps": env_steps,
-            "wall_s": round(wall, 3),
-            "steps_per_s": round(env_steps / max(wall, 1e-9), 1),
-            "episodes": E,
-            "episode_return": final["reward_sum"],
-            **{k: final[k] for k in FIELDS if k != "reward_sum"},
-            "step_reward_mean": float(buf.rew.mean()),
+        row = prog.row(update, final, buf.rew)
+        row.update({
             **{k: float(np.mean(v)) for k, v in stats.items()},
             "epochs": epochs_run,
             "kl_stop": int(stopped),
             "explained_variance": explained_var,
             "lr": opt_a.param_groups[0]["lr"],
             "entropy_coef": ent_coef,
-            "rollout_s": round(t_update - t_rollout, 3),
-            "update_s": round(time.time() - t_update, 3),
-        }
-        if env_steps >= next_eval or update + 1 == n_updates:
-            ev = evaluate(actors, cfg, cfg.eval_seeds)
-            row.update({f"eval_{k}": v for k, v in ev["mean"].items()})
-            history.append({"env_steps": env_steps, **ev["mean"]})
-            next_eval = (env_steps // cfg.eval_every + 1) * cfg.eval_every
-        logger.write(row, steps_per_update, postfix(row))
-        last_row = row
-        if (update + 1) % cfg.checkpoint_every == 0 or update + 1 == n_updates:
-            checkpoint.save(out / "checkpoint.pt", learner, cfg, envs, update + 1, env_steps, wall, np_rng, history,
-                            actors=actors.state_dict(), critic=critic.state_dict(), vnorm=vnorm.state_dict(),
-                            opt_a=opt_a.state_dict(), opt_c=opt_c.state_dict())
-    logger.close()
-    return {"last": last_row, "evaluations": history}
+        })
+        prog.finish(update, row, t_rollout, t_update, actors, {k: m.state_dict() for k, m in modules.items()})
+    return prog.close()
 
 
 def load_policy(path: str | os.PathLike) -> tuple[Actors, dict]:

@@ -24,7 +24,6 @@ import copy
 import os
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -32,11 +31,10 @@ from torch import nn
 
 from .. import checkpoint
 from ..config import BaseConfig, hp
-from ..envs import Episodes
 from ..flat import flat_len, from_flat, to_flat
-from ..logger import ProgressLog, postfix
+from ..loop import Progress, buffer_spec, setup
 from ..networks import QAgent, QmixMixer, RunningMeanStd, VdnMixer
-from ..runner import FIELDS, evaluate, run_episodes
+from ..runner import run_episodes
 from ..storage import EpisodeBuffer
 
 ALGORITHM = "QMIX"
@@ -115,16 +113,8 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
     out/checkpoint.pt."""
     if cfg.mixer not in ("qmix", "vdn"):
         raise ValueError(f"mixer {cfg.mixer!r}: expected qmix or vdn")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
-    np_rng = np.random.default_rng(cfg.seed)
-    envs = Episodes(cfg)
+    out, np_rng, envs, T = setup(cfg, out)
     E, U = envs.n, envs.u
-    T = cfg.rollout or envs.steps
-    if T != envs.steps:
-        raise ValueError(f"rollout ({cfg.rollout}) must be 0 or the episode length T = {envs.steps}: rollouts are whole episodes")
     A = flat_len(envs.nvec)
     agent = QAgent(envs.obs_dim, U, A, cfg.hidden)
     mixer = QmixMixer(envs.state_dim, U, cfg.mixing_embed, cfg.hypernet_embed) if cfg.mixer == "qmix" else VdnMixer()
@@ -135,33 +125,15 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
     replay = ReplayBuffer(cfg.buffer_size, T, U, envs.obs_dim, envs.state_dim)
     steps_per_update = E * T
     n_updates = max(1, cfg.total_steps // steps_per_update)
-    start_update, env_steps, wall0, history, episodes, last_target = 0, 0, 0.0, [], 0, 0
-    if resume:
-        ck = checkpoint.load(resume)
-        for mod, key in ((agent, "agent"), (mixer, "mixer"), (target_agent, "target_agent"), (target_mixer, "target_mixer"),
-                         (opt, "opt"), (rew_ms, "rew_ms")):
-            mod.load_state_dict(ck[key])
-        start_update, env_steps, wall0 = ck["update"], ck["env_steps"], ck["wall_s"]
-        history, episodes, last_target = ck.get("evaluations", []), ck["episodes"], ck["last_target"]
-        checkpoint.restore_rng(ck, np_rng)
-        log(f"resumed from {resume} at update {start_update} ({env_steps} env steps; the replay buffer starts empty)")
-    logger = ProgressLog(out, FIELDS, n_updates * steps_per_update, env_steps, cfg.progress)
-    t0 = time.time() - wall0
-    next_eval = (env_steps // cfg.eval_every + 1) * cfg.eval_every
-    last_row: dict = {}
-    for update in range(start_update, n_updates):
-        buf = EpisodeBuffer(T, E, {
-            "obs": ((U, envs.obs_dim), torch.float32),
-            "state": ((envs.state_dim,), torch.float32),
-            "act": ((U, 4), torch.long),
-            "flat": ((U,), torch.long),
-            "rew": ((U,), torch.float32),
-            "done": ((), torch.float32),
-        })
+    modules = {"agent": agent, "mixer": mixer, "target_agent": target_agent, "target_mixer": target_mixer, "opt": opt, "rew_ms": rew_ms}
+    prog = Progress(cfg, out, envs, steps_per_update, n_updates, learner, np_rng, resume, modules, log)
+    episodes, last_target = prog.extra.get("episodes", 0), prog.extra.get("last_target", 0)
+    for update in range(prog.start_update, n_updates):
+        buf = EpisodeBuffer(T, E, buffer_spec(envs, flat=((U,), torch.long)))
         t_rollout = time.time()
 
         def act(t, o, s):
-            eps = epsilon(cfg, env_steps + t * E)
+            eps = epsilon(cfg, prog.env_steps + t * E)
             greedy = agent.all_agents(o).argmax(-1)  # [E, U]
             explore = torch.from_numpy(np_rng.random((E, U)) < eps)
             rand = torch.from_numpy(np_rng.integers(0, A, size=(E, U)))
@@ -169,8 +141,8 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
             return from_flat(a, envs.nvec), {"flat": a}
 
         final = run_episodes(envs, buf, update, act)
-        eps_now = epsilon(cfg, env_steps + steps_per_update)
-        env_steps += steps_per_update
+        eps_now = epsilon(cfg, prog.env_steps + steps_per_update)
+        prog.env_steps += steps_per_update
         replay.add(buf.obs, buf.state, buf.flat, buf.rew.sum(-1), buf.done)
         t_update = time.time()
         losses, qs, gns = [], [], []
@@ -204,39 +176,18 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
                 target_agent.load_state_dict(agent.state_dict())
                 target_mixer.load_state_dict(mixer.state_dict())
                 last_target = episodes
-        wall = time.time() - t0
-        row = {
-            "update": update + 1,
-            "env_steps": env_steps,
-            "wall_s": round(wall, 3),
-            "steps_per_s": round(env_steps / max(wall, 1e-9), 1),
-            "episodes": E,
-            "episode_return": final["reward_sum"],
-            **{k: final[k] for k in FIELDS if k != "reward_sum"},
-            "step_reward_mean": float(buf.rew.mean()),
+        row = prog.row(update, final, buf.rew)
+        row.update({
             "td_loss": float(np.mean(losses)),
             "q_tot_mean": float(np.mean(qs)),
             "grad_norm": float(np.mean(gns)),
             "epsilon": eps_now,
             "buffer_episodes": replay.n,
             "lr": cfg.lr,
-            "rollout_s": round(t_update - t_rollout, 3),
-            "update_s": round(time.time() - t_update, 3),
-        }
-        if env_steps >= next_eval or update + 1 == n_updates:
-            ev = evaluate(GreedyQ(agent, envs.nvec), cfg, cfg.eval_seeds)
-            row.update({f"eval_{k}": x for k, x in ev["mean"].items()})
-            history.append({"env_steps": env_steps, **ev["mean"]})
-            next_eval = (env_steps // cfg.eval_every + 1) * cfg.eval_every
-        logger.write(row, steps_per_update, postfix(row))
-        last_row = row
-        if (update + 1) % cfg.checkpoint_every == 0 or update + 1 == n_updates:
-            checkpoint.save(out / "checkpoint.pt", learner, cfg, envs, update + 1, env_steps, wall, np_rng, history,
-                            agent=agent.state_dict(), mixer=mixer.state_dict(), target_agent=target_agent.state_dict(),
-                            target_mixer=target_mixer.state_dict(), opt=opt.state_dict(), rew_ms=rew_ms.state_dict(),
-                            episodes=episodes, last_target=last_target)
-    logger.close()
-    return {"last": last_row, "evaluations": history}
+        })
+        prog.finish(update, row, t_rollout, t_update, GreedyQ(agent, envs.nvec),
+                    {**{k: m.state_dict() for k, m in modules.items()}, "episodes": episodes, "last_target": last_target})
+    return prog.close()
 
 
 def load_policy(path: str | os.PathLike) -> tuple[QAgent, dict]:
