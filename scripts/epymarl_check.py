@@ -346,7 +346,7 @@ def cmd_report(args) -> int:
             grid = list(np.linspace(start, end, 60))
             ys = np.array([interp(smooth([(r["env_steps"], r["episode_return"]) for r in rows], 10 * T), grid)
                            for _, rows, _, _ in runs])
-            ax.plot(grid, ys.mean(0), color=colours[side], label=f"{labels[side]} ({len(runs)} seeds)")
+            ax.plot(grid, ys.mean(0), color=colours[side], label=f"{labels[side]} ({len(runs)} seed{'s' if len(runs) > 1 else ''})")
             if len(runs) > 1:
                 ax.fill_between(grid, ys.min(0), ys.max(0), color=colours[side], alpha=0.2)
         ax.set_xlabel("environment steps")
@@ -355,7 +355,7 @@ def cmd_report(args) -> int:
         ax.set_title(f"{alg}: glo-train vs EPyMARL cbc38c0, {steps:.0e} steps, seeds {','.join(map(str, seeds))}\n"
                      f"U=2, V=50, T={T}, mission preset{extra}", fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, title="mean; band: min-max over seeds", title_fontsize=7)
+        ax.legend(fontsize=8, title="mean; band: min-max over seeds" if max(map(len, per_side.values())) > 1 else None, title_fontsize=7)
         fig.tight_layout()
         fig.savefig(out / f"{alg}.png", dpi=110)
         plt.close(fig)
@@ -382,8 +382,9 @@ def cmd_report(args) -> int:
           "UAVs arrived | collisions | steps/s | train steps/s |",
           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in table:
-        md.append(f"| {r['alg']} | {labels[r['side']]} | {r['seeds']} | {r['env_steps']} | {r['final_return']:.0f} +- "
-                  f"{r['final_return_std']:.0f} | {r['final_ee_mbit_per_j']:.2f} | {r['final_ee_global_mbit_per_j']:.3f} | "
+        spread = f" +- {r['final_return_std']:.0f}" if " " in r["seeds"] else ""
+        md.append(f"| {r['alg']} | {labels[r['side']]} | {r['seeds']} | {r['env_steps']} | {r['final_return']:.0f}{spread} "
+                  f"| {r['final_ee_mbit_per_j']:.2f} | {r['final_ee_global_mbit_per_j']:.3f} | "
                   f"{r['final_associated_mean']:.1f} | {r['final_arrived']:.2f} | {r['final_collisions']:.2f} | "
                   f"{r['steps_per_s']:.0f} | {r['train_steps_per_s']:.0f} |")
     (out / "table.md").write_text("\n".join(md) + "\n")

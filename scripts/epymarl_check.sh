@@ -6,6 +6,9 @@
 #   EPYMARL_DIR=/path/to/epymarl bash scripts/epymarl_check.sh [--short] [--algs mappo,qmix]
 #       [--seeds 1,2,3] [--steps 1e5] [--set KEY=VALUE ...] [--jobs N] [--resume] [--out DIR] [--work DIR]
 #
+# --algs items are ALG[:STEPS[:SEED+SEED...]] (e.g. mappo:1e5:1+2,qmix:4e4:1), the others taking
+# --steps and --seeds; --jobs N runs N trainings at a time; --resume skips the runs WORK/runs.jsonl
+# has finished with the same config (a stopped check goes on where it stopped).
 # EPYMARL_DIR: a checkout of uoe-agents/epymarl at commit cbc38c0 (not on PyPI). Without it the
 # script tries to clone that commit from GitHub and stops, saying so, when it cannot.
 # What it does:

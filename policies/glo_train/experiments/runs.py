@@ -8,6 +8,7 @@ result is finished and is never run again, and a run without one is started afre
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import hashlib
 import json
 import os
@@ -87,11 +88,25 @@ def summarise(per_seed: dict) -> dict:
 
 
 def execute(spec: RunSpec, root: Path) -> dict:
-    """Runs ``spec`` under ``root/runs`` unless it has finished; returns its result."""
+    """Runs ``spec`` under ``root/runs`` unless it has finished; returns its result. A lock file
+    beside the run directory keeps two sweeps from running the same run at once."""
     run_dir = Path(root) / "runs" / spec.name()
     done = run_dir / "result.json"
     if done.exists():
         return json.loads(done.read_text())
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    with open(run_dir.parent / f".{spec.name()}.lock", "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise RuntimeError(f"{spec.name()} is being run by another sweep") from None
+        if done.exists():  # finished by another sweep while this one waited
+            return json.loads(done.read_text())
+        return _execute_locked(spec, run_dir, done)
+
+
+def _execute_locked(spec: RunSpec, run_dir: Path, done: Path) -> dict:
+    """Runs ``spec`` in a fresh ``run_dir`` (the caller holds its lock); writes ``done`` last."""
     if run_dir.exists():
         shutil.rmtree(run_dir)  # an interrupted run starts afresh
     run_dir.mkdir(parents=True)

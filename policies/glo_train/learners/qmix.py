@@ -15,7 +15,8 @@ hyperparameter in ``Config`` with its help line. ``mixer = "vdn"`` is VDN (``glo
 
 Deviations from EPyMARL, and why: ``buffer_size`` 500 episodes (EPyMARL 5,000 episodes of up to
 100 steps; ours are T = 400 steps, so 500 episodes already hold 200,000 transitions, ~0.7 GB at
-U = 2, V = 50).
+U = 2, V = 50); gradient steps start with the first rollout, on the min(batch_size, stored)
+episodes there are (EPyMARL waits until a whole batch is stored).
 """
 
 from __future__ import annotations
