@@ -264,11 +264,25 @@ impl Binaries {
         let program = self
             .dir
             .join(format!("{executable}{}", std::env::consts::EXE_SUFFIX));
+        let node = glo_nodes::cli::Node::from_executable(executable);
         if program.is_file() {
-            tracing::info!(node = executable, program = %program.display(), "node binary");
-            return Ok((program, Vec::new()));
+            // Beside glo (no --bin-dir), a node binary older than glo itself is stale (e.g.
+            // `cargo run -- mission` rebuilt only glo): glo's own copy of the node is used.
+            let stale = match (&self.fallback, node) {
+                (Some(glo), Some(_)) => older_than(&program, glo),
+                _ => false,
+            };
+            if !stale {
+                tracing::info!(node = executable, program = %program.display(), "node binary");
+                return Ok((program, Vec::new()));
+            }
+            tracing::warn!(
+                node = executable,
+                program = %program.display(),
+                "{executable} is older than glo: running glo's own copy of the node instead"
+            );
         }
-        match (&self.fallback, glo_nodes::cli::Node::from_executable(executable)) {
+        match (&self.fallback, node) {
             (Some(glo), Some(node)) => {
                 tracing::info!(
                     node = executable,
@@ -285,6 +299,12 @@ impl Binaries {
             ),
         }
     }
+}
+
+/// Whether file `a` was modified before file `b` (false when either time is unknown).
+fn older_than(a: &Path, b: &Path) -> bool {
+    let m = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    matches!((m(a), m(b)), (Some(x), Some(y)) if x < y)
 }
 
 /// The processes of a suite for `uavs` UAVs on `config`, programs from `bins`; `main_args`
@@ -826,6 +846,23 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("other_node not found in"), "{e}");
+        // A node binary older than glo (stale after rebuilding glo alone) is passed over for
+        // glo's own copy; under --bin-dir it is used whatever its age.
+        let old = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+        std::fs::File::options()
+            .write(true)
+            .open(tmp.path().join("association_node"))
+            .unwrap()
+            .set_modified(old)
+            .unwrap();
+        let p = plan(&s, &Binaries::beside(&glo).unwrap(), &cfg, 2, &[]).unwrap();
+        assert_eq!(p[1].program, glo);
+        assert_eq!(p[1].args, ["node", "association", "--config", c]);
+        for b in ["sim_node", "gateway_node"] {
+            std::fs::write(tmp.path().join(b), "").unwrap();
+        }
+        let p = plan(&s, &Binaries::only_in(tmp.path()), &cfg, 2, &[]).unwrap();
+        assert_eq!(p[1].program, tmp.path().join("association_node"));
     }
 
     #[test]

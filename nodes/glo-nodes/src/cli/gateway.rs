@@ -18,6 +18,10 @@ use glo_policy::{BackendChoice, OnnxPolicy};
 use glo_ros::dds;
 use glo_ros::topics::Topics;
 
+/// The target of this node's own log lines: the binary's name, as when this code was its `main`
+/// (so that `RUST_LOG=gateway_node=debug` still selects them).
+const TARGET: &str = "gateway_node";
+
 #[derive(Parser)]
 #[command(
     name = "gateway_node",
@@ -110,12 +114,13 @@ pub(super) fn run(cli: Cli) -> Result<()> {
                 .map_err(|e| anyhow::anyhow!("refusing to start gateway {}: {e}", cli.uav))?;
             if !check.scenario_differences.is_empty() {
                 tracing::warn!(
+                    target: TARGET,
                     policy = %p.name(),
                     keys = ?check.scenario_differences,
                     "the policy was trained on a scenario that differs in these keys"
                 );
             }
-            tracing::info!(policy = %p.name(), backend = p.backend_name(), "policy loaded");
+            tracing::info!(target: TARGET, policy = %p.name(), backend = p.backend_name(), "policy loaded");
             let a = Box::new(p.agent(cli.uav));
             onnx = Some(p);
             a
@@ -156,7 +161,7 @@ pub(super) fn run(cli: Cli) -> Result<()> {
                 .transpose()?;
             let system_id = u8::try_from(cli.uav + 1)
                 .map_err(|_| anyhow::anyhow!("UAV {}: MAVLink system ids stop at 255", cli.uav))?;
-            tracing::info!(uav = cli.uav, %url, ?autopilot, system_id, signed = key.is_some(), "MAVLink link");
+            tracing::info!(target: TARGET, uav = cli.uav, %url, ?autopilot, system_id, signed = key.is_some(), "MAVLink link");
             Some(AutopilotLink {
                 companion: Companion::start(CompanionConfig {
                     url,
