@@ -55,9 +55,26 @@ def test_interval_is_the_student_t_half_width():
     assert m == 2.0 and abs(h - 2.4843) < 1e-3
 
 
+def sweep_processes(marker: str) -> list[int]:
+    """PIDs of live processes whose environment carries ``GLO_TEST_SWEEP=marker``."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            if f"GLO_TEST_SWEEP={marker}".encode() in (d / "environ").read_bytes().split(b"\0"):
+                state = (d / "stat").read_text().rsplit(")", 1)[1].split()[0]
+                if state != "Z":
+                    pids.append(int(d.name))
+        except OSError:
+            continue
+    return pids
+
+
 @pytest.mark.skipif(not GLO.exists(), reason="needs the release build of glo (cargo build --release)")
 def test_smoke_figures_regenerate_and_a_killed_sweep_finishes_only_the_missing_runs(tmp_path):
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    marker = f"glo-sweep-{os.getpid()}-{time.time_ns()}"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "GLO_TEST_SWEEP": marker}
     out = tmp_path / "smoke"
     # Start the Fig. 9 sweep and kill it once its first runs have finished.
     p = subprocess.Popen([*CLI, "fig9", "--budget", "smoke", "--out", str(out)], cwd=ROOT, env=env,
@@ -69,6 +86,13 @@ def test_smoke_figures_regenerate_and_a_killed_sweep_finishes_only_the_missing_r
     finally:
         os.killpg(p.pid, signal.SIGKILL)
         p.wait()
+    # Ray's workers are not all in the sweep's process group; they notice the dead raylet and
+    # exit. Wait until no process of that sweep is left (they carry its marker), so the finished
+    # runs are counted once nothing can finish another one; a straggler fails the test.
+    deadline = time.time() + 60
+    while sweep_processes(marker) and time.time() < deadline:
+        time.sleep(0.5)
+    assert not sweep_processes(marker), f"processes of the killed sweep left: {sweep_processes(marker)}"
     first = {f.parent.name: f.stat().st_mtime_ns for f in out.glob("runs/*/result.json")}
     assert len(first) >= 3
     total = len({s.name() for s in all_specs(FIGURES["fig9"](budget("smoke")))})
@@ -93,6 +117,10 @@ def test_smoke_figures_regenerate_and_a_killed_sweep_finishes_only_the_missing_r
     r2 = subprocess.run([*CLI, "fig9", "--budget", "smoke", "--out", str(out)], cwd=ROOT, env=env,
                         capture_output=True, text=True, timeout=300)
     assert f"{total} runs: {total} finished, 0 to run" in r2.stdout + r2.stderr
+    deadline = time.time() + 30
+    while sweep_processes(marker) and time.time() < deadline:
+        time.sleep(0.5)
+    assert not sweep_processes(marker), "a finished sweep left processes behind"
 
 
 @pytest.mark.skipif(not GLO.exists(), reason="needs the release build of glo (cargo build --release)")

@@ -748,7 +748,10 @@ fn ablation_overrides(name: &str) -> PyResult<Vec<String>> {
 /// The names of the ablations.
 #[pyfunction]
 fn ablation_names() -> Vec<&'static str> {
-    glo_model::config::ABLATIONS.iter().map(|(n, _)| *n).collect()
+    glo_model::config::ABLATIONS
+        .iter()
+        .map(|(n, _)| *n)
+        .collect()
 }
 
 /// The names of the reward/observation presets.
