@@ -1,9 +1,16 @@
-"""glo_train: GLo-MAPPO (and the learners that share its parts) on glo_env, exported to ONNX.
+"""glo_train: the learners of GLo on glo_env, exported to ONNX plus a model card.
 
-- ``actor``: the decentralised GRU actors (one per UAV) and their ONNX-exportable wrapper;
-- ``mappo``: the GLo-MAPPO learner (Sec. VI, Algorithm 2), CleanRL style: one file, every
-  hyperparameter visible;
-- ``runner``: rollouts from ``glo_env.VecEnv`` and greedy evaluation;
-- ``export``: ``torch.onnx.export`` of the actors plus the model card;
+EPyMARL's split with CleanRL's one-file learners (README, "The learner package"):
+
+- ``learners``: one file per learner (mappo, ippo, maa2c, coma, vdn, qmix) and the registry
+  behind ``glo-train NAME``;
+- ``config``, ``envs``, ``runner``, ``storage``, ``loop``: what the learners share (the fields and
+  flags every Config has, the batch of training environments, rollouts and greedy evaluation of
+  any policy, rollout storage, the training loop's rows, evaluations and checkpoints);
+- ``actor``, ``networks``, ``heads``, ``flat``, ``returns``: the networks, the action heads and
+  the flat joint index, GAE and n-step/TD(lambda) targets;
+- ``export``, ``checkpoint``, ``logger``, ``plot``: ONNX + card v2, checkpoints, progress logs,
+  training-curve plots;
+- ``experiments``: ``glo-experiments``, the paper's figures as Ray sweeps;
 - ``cli``: the ``glo-train`` command.
 """
