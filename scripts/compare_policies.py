@@ -12,17 +12,16 @@ every UAV was at the CS at T, per policy. Other flags go to `glo episode`.
 
 import argparse
 import json
-import math
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from glo_train.experiments.figures import interval as t_interval
+
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = ["ee_mbit_per_j", "ee_global_mbit_per_j", "ed_tx_power_w", "associated_mean", "collisions", "arrived", "reward_sum"]
-# Two-sided 95 % quantiles of Student's t for 1..9 degrees of freedom.
-T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
 
 def seeds(spec: str) -> list[int]:
@@ -43,11 +42,8 @@ def run(policy: str, seed: int, extra: list[str]) -> dict:
 
 def interval(x: np.ndarray) -> str:
     """mean +- the 95 % half-width over training seeds (or the mean alone for one)."""
-    n = len(x)
-    if n < 2:
-        return f"{x.mean():.2f}"
-    hw = T975.get(n - 1, 1.96) * x.std(ddof=1) / math.sqrt(n)
-    return f"{x.mean():.2f} ± {hw:.2f}"
+    m, hw = t_interval(x)
+    return f"{m:.2f}" if len(x) < 2 else f"{m:.2f} ± {hw:.2f}"
 
 
 def main() -> None:

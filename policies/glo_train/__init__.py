@@ -8,7 +8,7 @@ EPyMARL's split with CleanRL's one-file learners (README, "The learner package")
   flags every Config has, the batch of training environments, rollouts and greedy evaluation of
   any policy, rollout storage, the training loop's rows, evaluations and checkpoints);
 - ``actor``, ``networks``, ``heads``, ``flat``, ``returns``: the networks, the action heads and
-  the flat joint index, GAE and n-step/TD(lambda) targets;
+  the flat joint index, GAE and n-step targets;
 - ``export``, ``checkpoint``, ``logger``, ``plot``: ONNX + card v2, checkpoints, progress logs,
   training-curve plots;
 - ``experiments``: ``glo-experiments``, the paper's figures as Ray sweeps;

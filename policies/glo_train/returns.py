@@ -21,21 +21,6 @@ def gae(rewards: torch.Tensor, values: torch.Tensor, dones: torch.Tensor, last_v
     return adv, adv + values
 
 
-def lambda_returns(rewards: torch.Tensor, dones: torch.Tensor, next_values: torch.Tensor, gamma: float, lam: float):
-    """TD(lambda) targets G_t = r_t + gamma (1 - d_t) ((1 - lambda) Q'_t+1 + lambda G_t+1), where
-    ``next_values[t]`` is the target network's value of the step after t (EPyMARL's
-    build_td_lambda_targets, for QMIX/VDN/COMA); rewards [T, E, ...], dones [T, E]."""
-    T = rewards.shape[0]
-    ret = torch.zeros_like(rewards)
-    nonterm = 1.0 - dones
-    while nonterm.dim() < rewards.dim():
-        nonterm = nonterm.unsqueeze(-1)
-    for t in reversed(range(T)):
-        boot = next_values[t] if t == T - 1 else (1 - lam) * next_values[t] + lam * ret[t + 1]
-        ret[t] = rewards[t] + gamma * nonterm[t] * boot
-    return ret
-
-
 def nstep_returns(rewards: torch.Tensor, dones: torch.Tensor, next_values: torch.Tensor, gamma: float, n: int):
     """n-step targets G_t = sum_{k<n} gamma^k r_t+k + gamma^n V'(s_t+n), the sum stopping at
     the episode's terminal step (no bootstrap past it); ``next_values[t]`` is V'(s_t+1) (the

@@ -18,7 +18,7 @@ torch = pytest.importorskip("torch")
 
 from glo_train.flat import flat_len, from_flat, joint_log_probs, to_flat  # noqa: E402
 from glo_train.learners import REGISTRY, learner  # noqa: E402
-from glo_train.returns import gae, lambda_returns, nstep_returns  # noqa: E402
+from glo_train.returns import gae, nstep_returns  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = Path(__file__).parent / "data"
@@ -59,7 +59,7 @@ def test_joint_log_probs_are_the_product_of_the_heads():
     assert abs(float(lp[1, idx]) - float(want)) < 1e-5
 
 
-def test_gae_nstep_and_lambda_returns_against_hand_values():
+def test_gae_and_nstep_returns_against_hand_values():
     # One env, one agent, T = 3, gamma 0.5; the episode ends at t = 2.
     r = torch.tensor([1.0, 2.0, 4.0]).view(3, 1, 1)
     v = torch.tensor([0.5, 1.0, 2.0]).view(3, 1, 1)
@@ -73,8 +73,6 @@ def test_gae_nstep_and_lambda_returns_against_hand_values():
     assert torch.allclose(nstep_returns(r, d, nv, 0.5, 1).flatten(), torch.tensor([6.0, 12.0, 4.0]))
     # n = 2: 1 + 0.5 * 2 + 0.25 * 20 = 7, 2 + 0.5 * 4 = 4 (stops at the end), 4.
     assert torch.allclose(nstep_returns(r, d, nv, 0.5, 2).flatten(), torch.tensor([7.0, 4.0, 4.0]))
-    # TD(lambda = 0.5): G_2 = 4, G_1 = 2 + 0.5 (0.5 * 20 + 0.5 * 4) = 8, G_0 = 1 + 0.5 (0.5 * 10 + 0.5 * 8) = 5.5.
-    assert torch.allclose(lambda_returns(r, d, nv, 0.5, 0.5).flatten(), torch.tensor([5.5, 8.0, 4.0]))
 
 
 @pytest.mark.parametrize("name", list(REGISTRY))

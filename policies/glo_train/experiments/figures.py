@@ -18,6 +18,7 @@ from .runs import BASELINES, RunSpec, glo_bin
 LEARNERS = ["mappo", "ippo", "maa2c", "coma", "vdn", "qmix"]
 TOP3 = ["ippo", "maa2c", "qmix"]  # Fig. 11's baselines beside GLo-MAPPO (override: --top3)
 ABLATIONS = ["fixed-sf", "fixed-tp", "static", "all-fixed", "random-association", "fixed-association"]
+# Two-sided 95 % quantiles of Student's t for 1..9 degrees of freedom (1.96 beyond).
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 METRICS = [("ee_mbit_per_j", "EE eq. 22 (Mbit/J)"), ("ee_global_mbit_per_j", "EE global (Mbit/J)"),
            ("ed_tx_power_w", "ED transmit power (W)"), ("associated_mean", "EDs served (mean)"),
