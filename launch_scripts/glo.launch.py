@@ -17,10 +17,13 @@ Arguments (``ros2 launch ... --show-args``):
   namespace         topic namespace (default /)
   domain_id         DDS domain (empty: ROS_DOMAIN_ID, else 0)
   realtime          true: pace steps at dt (default false: lock step, reproducible)
+  mission_id        the mission's key, 1 to 16 hex digits (empty: a fresh random one, logged);
+                    nodes ignore the samples of any other mission on the domain
   bin_dir           where the node binaries are (default: target/release of this checkout)
 """
 
 import os
+import secrets
 import tempfile
 import tomllib
 
@@ -42,12 +45,24 @@ ARGUMENTS = [
     ("namespace", "/", "topic namespace of the suite"),
     ("domain_id", "", "DDS domain id (empty: ROS_DOMAIN_ID, else 0)"),
     ("realtime", "false", "pace steps at dt instead of lock step"),
+    ("mission_id", "", "mission key, 1 to 16 hex digits (empty: a fresh random one)"),
     ("bin_dir", os.path.join(ROOT, "target", "release"), "directory of sim_node, association_node, gateway_node"),
 ]
 
 
 def _toml_str(s):
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def mission_id(values):
+    """The mission id of the launch: the ``mission_id`` argument, else a fresh random one (kept in
+    ``values`` so that every process of this launch gets the same)."""
+    if not values.get("mission_id"):
+        values["mission_id"] = secrets.token_hex(8)
+    m = values["mission_id"].lower().removeprefix("0x")
+    if not (1 <= len(m) <= 16 and all(c in "0123456789abcdef" for c in m)):
+        raise ValueError(f"mission_id {values['mission_id']!r}: expected 1 to 16 hex digits")
+    return m
 
 
 def suite_config(values):
@@ -61,6 +76,7 @@ def suite_config(values):
     if values["domain_id"]:
         lines.append(f"domain_id = {int(values['domain_id'])}")
     lines.append(f"realtime = {'true' if values['realtime'].lower() == 'true' else 'false'}")
+    lines.append(f"mission_id = {_toml_str(mission_id(values))}")
     lines.append("[gateway]")
     policy = values["policy"]
     if policy.endswith(".onnx"):

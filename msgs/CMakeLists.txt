@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/LoraConfig.msg"
   "msg/UavStatus.msg"
   "msg/StepMetrics.msg"
+  "msg/Heartbeat.msg"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

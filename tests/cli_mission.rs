@@ -68,6 +68,32 @@ fn assert_same(a: &Value, b: &Value, rel: f64, path: &str) {
     }
 }
 
+/// A mission's summary without its isolation fields, after checking them: a 16-hex-digit
+/// mission id, and no sample dropped (every node of a clean mission speaks only to its own).
+fn clean(mission: &Value) -> Value {
+    let id = mission["mission"]
+        .as_str()
+        .expect("the summary names its mission");
+    assert!(
+        id.len() == 16 && id.bytes().all(|b| b.is_ascii_hexdigit()),
+        "mission id {id}"
+    );
+    assert_eq!(mission["dropped"], serde_json::json!({}), "dropped samples");
+    // Every gateway flew every step.
+    let g = &mission["gateways"];
+    assert_eq!(g["events"], serde_json::json!([]), "gateway events");
+    let steps = mission["steps"].as_u64().unwrap();
+    let up = g["up_steps"].as_array().unwrap();
+    assert_eq!(up.len() as u64, mission["uavs"].as_u64().unwrap());
+    assert!(up.iter().all(|s| s.as_u64() == Some(steps)), "{g}");
+    let mut m = mission.clone();
+    let o = m.as_object_mut().unwrap();
+    for k in ["mission", "dropped", "gateways"] {
+        o.remove(k);
+    }
+    m
+}
+
 fn mission_equals_episode(domain: u16, args: &[&str]) -> Value {
     let mission = run_json(
         glo()
@@ -81,7 +107,7 @@ fn mission_equals_episode(domain: u16, args: &[&str]) -> Value {
             .args(["episode", "--json"])
             .args(args),
     );
-    assert_same(&mission, &episode, 1e-9, "summary");
+    assert_same(&clean(&mission), &episode, 1e-9, "summary");
     assert_eq!(mission["steps"], 400);
     mission
 }
@@ -195,7 +221,7 @@ fn glo_alone_flies_the_shipped_mission_with_its_nodes_inside_glo() {
         "--seed",
         "7",
     ]));
-    assert_same(&mission, &episode, 1e-9, "summary");
+    assert_same(&clean(&mission), &episode, 1e-9, "summary");
     assert_eq!(mission["policy"], "glo_mappo_u2_v50");
     assert_eq!(mission["steps"], 400);
     // The node logs are those of the nodes (the sim's summary went to glo, not to its log).
@@ -419,5 +445,75 @@ fn a_mission_over_mavlink_with_the_sim_as_px4_equals_the_episode() {
                 .current_dir(root())
                 .args(["episode", "--json", "--policy", "heuristic"]),
         );
-    assert_same(&mission, &episode, 1e-9, "summary");
+    assert_same(&clean(&mission), &episode, 1e-9, "summary");
+}
+
+#[test]
+fn stray_udp_senders_do_not_take_over_a_gateways_mavlink_link() {
+    // Issue 14's reproduction: random datagrams (and valid, unsigned MAVLink claiming to be
+    // the vehicle) sent to the gateways' MAVLink ports during the mission used to make their
+    // sender the gateway's peer, and the mission died. The link now locks its peer to the
+    // first sender of valid (signed) MAVLink of the vehicle's system and ignores the rest.
+    let dir = std::env::temp_dir().join(format!("glo-mission-mav-stray-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key = dir.join("key");
+    std::fs::write(&key, "a passphrase").unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let noise = {
+        let stop = std::sync::Arc::clone(&stop);
+        std::thread::spawn(move || {
+            let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+            let mut x = 0x9e37_79b9_7f4a_7c15u64;
+            let mut sent = 0u64;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                for port in [14670u16, 14671] {
+                    let bytes: Vec<u8> = (0..64)
+                        .map(|_| {
+                            x ^= x << 13;
+                            x ^= x >> 7;
+                            x ^= x << 17;
+                            x as u8
+                        })
+                        .collect();
+                    let _ = sock.send_to(&bytes, ("127.0.0.1", port));
+                    sent += 1;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            sent
+        })
+    };
+    let mission = run_json(
+        glo()
+            .current_dir(root())
+            .args([
+                "mission",
+                "--json",
+                "--domain-id",
+                "112",
+                "--policy",
+                "heuristic",
+            ])
+            .args([
+                "--mavlink",
+                "udpin:127.0.0.1:14670",
+                "--mavlink-signing-key",
+            ])
+            .arg(&key)
+            .args(["--log-dir"])
+            .arg(dir.join("run")),
+    );
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let sent = noise.join().unwrap();
+    assert!(sent >= 100, "{sent} stray datagrams");
+    let episode =
+        run_json(
+            glo()
+                .current_dir(root())
+                .args(["episode", "--json", "--policy", "heuristic"]),
+        );
+    assert_same(&clean(&mission), &episode, 1e-9, "summary");
+    let log = std::fs::read_to_string(dir.join("run").join("gateway_0.log")).unwrap();
+    assert!(log.contains("MAVLink peer locked"), "{log}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -201,6 +201,11 @@ fn flies_through_episode_and_gateways(kind: &str, domains: [u16; 2]) {
                 .arg(&onnx)
                 .args(["--onnx-backend", backend]),
         );
+        // The mission's isolation and liveness fields are checked by tests/cli_mission.rs.
+        let mut mission = mission;
+        for k in ["mission", "dropped", "gateways"] {
+            mission.as_object_mut().unwrap().remove(k);
+        }
         assert_same(
             &mission,
             &episode,

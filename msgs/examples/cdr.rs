@@ -28,7 +28,8 @@ use std::process::ExitCode;
 use glo_msgs::builtin_interfaces::Time;
 use glo_msgs::geometry_msgs::{Point, Pose, PoseStamped, Quaternion};
 use glo_msgs::glo_msgs::{
-    AssociatedEds, Association, EdPositions, GainMatrix, LoraConfig, StepMetrics, UavStatus,
+    AssociatedEds, Association, EdPositions, GainMatrix, Heartbeat, LoraConfig, StepMetrics,
+    UavStatus,
 };
 use glo_msgs::rosgraph_msgs::Clock;
 use glo_msgs::std_msgs::Header;
@@ -211,10 +212,12 @@ fn entries() -> Vec<Entry> {
             [
                 EdPositions {
                     header: headers()[0].clone(),
+                    mission: 0x0123_4567_89ab_cdef,
                     positions: vec![],
                 },
                 EdPositions {
                     header: headers()[2].clone(),
+                    mission: 1,
                     positions: points().to_vec(),
                 },
             ]
@@ -224,17 +227,21 @@ fn entries() -> Vec<Entry> {
             [
                 GainMatrix {
                     header: headers()[1].clone(),
+                    mission: 0,
                     step: 0,
                     n_uavs: 0,
                     n_eds: 0,
                     gain_db: vec![],
+                    gateway_up: vec![],
                 },
                 GainMatrix {
                     header: headers()[2].clone(),
+                    mission: u64::MAX,
                     step: u32::MAX,
                     n_uavs: 2,
                     n_eds: 3,
                     gain_db: vec![-120.5, -98.25, -1e-9, -0.0, -133.333_333_333_333_34, 3.5],
+                    gateway_up: vec![true, false],
                 },
             ]
         ),
@@ -243,12 +250,14 @@ fn entries() -> Vec<Entry> {
             [
                 Association {
                     header: headers()[0].clone(),
+                    mission: 0x0123_4567_89ab_cdef,
                     step: 1,
                     uav_of_ed: vec![],
                     load: vec![],
                 },
                 Association {
                     header: headers()[1].clone(),
+                    mission: 1,
                     step: 4_000_000_000,
                     uav_of_ed: vec![-1, 0, 1, -1, i32::MIN, i32::MAX],
                     load: vec![2, 0, u32::MAX],
@@ -260,6 +269,7 @@ fn entries() -> Vec<Entry> {
             [
                 AssociatedEds {
                     header: headers()[2].clone(),
+                    mission: 0,
                     step: 7,
                     uav: 0,
                     ed_ids: vec![],
@@ -268,6 +278,7 @@ fn entries() -> Vec<Entry> {
                 },
                 AssociatedEds {
                     header: headers()[1].clone(),
+                    mission: u64::MAX,
                     step: 199,
                     uav: 3,
                     ed_ids: vec![0, 5, u32::MAX],
@@ -281,18 +292,21 @@ fn entries() -> Vec<Entry> {
             [
                 LoraConfig {
                     header: headers()[0].clone(),
+                    mission: 0x0123_4567_89ab_cdef,
                     step: 0,
                     spreading_factor: 7,
                     tx_power_dbm: 14.0,
                 },
                 LoraConfig {
                     header: headers()[2].clone(),
+                    mission: 1,
                     step: u32::MAX,
                     spreading_factor: u8::MAX,
                     tx_power_dbm: -3.5,
                 },
                 LoraConfig {
                     header: headers()[1].clone(),
+                    mission: 0,
                     step: 12,
                     spreading_factor: 0,
                     tx_power_dbm: 2.000_000_000_000_000_4,
@@ -304,6 +318,7 @@ fn entries() -> Vec<Entry> {
             [
                 UavStatus {
                     header: headers()[1].clone(),
+                    mission: u64::MAX,
                     step: 3,
                     propulsion_power_w: 167.892_734_1,
                     speed_mps: 24.0,
@@ -313,6 +328,7 @@ fn entries() -> Vec<Entry> {
                 },
                 UavStatus {
                     header: headers()[2].clone(),
+                    mission: 0x0123_4567_89ab_cdef,
                     step: 0,
                     propulsion_power_w: -0.0,
                     speed_mps: 1e-300,
@@ -327,6 +343,7 @@ fn entries() -> Vec<Entry> {
             [
                 StepMetrics {
                     header: headers()[0].clone(),
+                    mission: 1,
                     step: 0,
                     ee_sys_bit_per_j: 0.0,
                     ee_global_bit_per_j: -0.0,
@@ -338,9 +355,11 @@ fn entries() -> Vec<Entry> {
                     decoded: vec![],
                     reward: vec![],
                     done: false,
+                    gateway_up: vec![],
                 },
                 StepMetrics {
                     header: headers()[1].clone(),
+                    mission: 0,
                     step: 199,
                     ee_sys_bit_per_j: 1_234.567_8,
                     ee_global_bit_per_j: 9.87e12,
@@ -352,9 +371,11 @@ fn entries() -> Vec<Entry> {
                     decoded: vec![2, 0],
                     reward: vec![-1.5, 2.5],
                     done: true,
+                    gateway_up: vec![false],
                 },
                 StepMetrics {
                     header: headers()[2].clone(),
+                    mission: u64::MAX,
                     step: u32::MAX,
                     ee_sys_bit_per_j: f64::MAX,
                     ee_global_bit_per_j: f64::MIN_POSITIVE,
@@ -366,6 +387,28 @@ fn entries() -> Vec<Entry> {
                     decoded: vec![],
                     reward: vec![-0.0],
                     done: false,
+                    gateway_up: vec![true, true, false],
+                },
+            ]
+        ),
+        entry!(
+            Heartbeat,
+            [
+                Heartbeat {
+                    header: headers()[0].clone(),
+                    mission: 0,
+                    node: String::new(),
+                    uav: -1,
+                    seq: 0,
+                    leaving: false,
+                },
+                Heartbeat {
+                    header: headers()[2].clone(),
+                    mission: u64::MAX,
+                    node: "gateway".into(),
+                    uav: i32::MAX,
+                    seq: u64::MAX,
+                    leaving: true,
                 },
             ]
         ),

@@ -2,6 +2,9 @@
 # index order, their positions (frame `map`, metres) and their gains in dB. Published by
 # association_node on /uavN/associated_eds.
 std_msgs/Header header
+# The mission this sample belongs to, chosen by the launcher (`glo mission` prints it): every
+# node ignores, and counts, the samples of any other mission on its domain.
+uint64 mission
 uint32 step
 uint32 uav
 uint32[] ed_ids

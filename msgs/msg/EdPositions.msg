@@ -2,4 +2,7 @@
 # Frame `map` (ENU, REP-103), metres, z = 0. sim_node publishes it once on /eds
 # (reliable, transient local, so late joiners get it).
 std_msgs/Header header
+# The mission this sample belongs to, chosen by the launcher (`glo mission` prints it): every
+# node ignores, and counts, the samples of any other mission on its domain.
+uint64 mission
 geometry_msgs/Point[] positions

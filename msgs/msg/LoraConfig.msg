@@ -2,6 +2,9 @@
 # one spreading factor and one transmit power, from the scenario's action tables.
 # Published by gateway_node on /uavN/lora_config.
 std_msgs/Header header
+# The mission this sample belongs to, chosen by the launcher (`glo mission` prints it): every
+# node ignores, and counts, the samples of any other mission on its domain.
+uint64 mission
 uint32 step
 # Spreading factor, 7..12 (Table III).
 uint8 spreading_factor

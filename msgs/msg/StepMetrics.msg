@@ -1,6 +1,9 @@
 # What step `step` produced (eqs. 18-22 and 28-29), published by sim_node on /metrics once the
 # step has been flown. Per-UAV arrays are in UAV index order.
 std_msgs/Header header
+# The mission this sample belongs to, chosen by the launcher (`glo mission` prints it): every
+# node ignores, and counts, the samples of any other mission on its domain.
+uint64 mission
 uint32 step
 # sum_u lambda_u zeta_u[t], bit/J (one term of eq. 22).
 float64 ee_sys_bit_per_j
@@ -21,3 +24,5 @@ uint32[] decoded
 float64[] reward
 # Whether this was the mission's last step (t + 1 = T).
 bool done
+# Per UAV: whether its gateway was up during the step (a lost gateway serves no ED).
+bool[] gateway_up

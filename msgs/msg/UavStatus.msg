@@ -1,6 +1,9 @@
 # The state of UAV N at step `step` that its pose does not carry, published by sim_node on
 # /uavN/status next to /uavN/pose.
 std_msgs/Header header
+# The mission this sample belongs to, chosen by the launcher (`glo mission` prints it): every
+# node ignores, and counts, the samples of any other mission on its domain.
+uint64 mission
 uint32 step
 # kappa_u[t]: propulsion power of the UAV's last move, W (eqs. 23-24); hover power at step 0.
 float64 propulsion_power_w

@@ -171,6 +171,8 @@ pub mod glo_msgs {
     #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
     pub struct EdPositions {
         pub header: Header,
+        /// The mission this sample belongs to (nodes ignore other missions' samples).
+        pub mission: u64,
         pub positions: Vec<Point>,
     }
     ros_message!(EdPositions, "glo_msgs", "EdPositions");
@@ -179,10 +181,14 @@ pub mod glo_msgs {
     #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
     pub struct GainMatrix {
         pub header: Header,
+        /// The mission this sample belongs to (nodes ignore other missions' samples).
+        pub mission: u64,
         pub step: u32,
         pub n_uavs: u32,
         pub n_eds: u32,
         pub gain_db: Vec<f64>,
+        /// Per UAV: whether its gateway is up at this step (empty: all are).
+        pub gateway_up: Vec<bool>,
     }
     ros_message!(GainMatrix, "glo_msgs", "GainMatrix");
 
@@ -190,6 +196,8 @@ pub mod glo_msgs {
     #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
     pub struct Association {
         pub header: Header,
+        /// The mission this sample belongs to (nodes ignore other missions' samples).
+        pub mission: u64,
         pub step: u32,
         pub uav_of_ed: Vec<i32>,
         pub load: Vec<u32>,
@@ -200,6 +208,8 @@ pub mod glo_msgs {
     #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
     pub struct AssociatedEds {
         pub header: Header,
+        /// The mission this sample belongs to (nodes ignore other missions' samples).
+        pub mission: u64,
         pub step: u32,
         pub uav: u32,
         pub ed_ids: Vec<u32>,
@@ -212,6 +222,8 @@ pub mod glo_msgs {
     #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
     pub struct LoraConfig {
         pub header: Header,
+        /// The mission this sample belongs to (nodes ignore other missions' samples).
+        pub mission: u64,
         pub step: u32,
         pub spreading_factor: u8,
         pub tx_power_dbm: f64,
@@ -222,6 +234,8 @@ pub mod glo_msgs {
     #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
     pub struct UavStatus {
         pub header: Header,
+        /// The mission this sample belongs to (nodes ignore other missions' samples).
+        pub mission: u64,
         pub step: u32,
         pub propulsion_power_w: f64,
         pub speed_mps: f64,
@@ -235,6 +249,8 @@ pub mod glo_msgs {
     #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
     pub struct StepMetrics {
         pub header: Header,
+        /// The mission this sample belongs to (nodes ignore other missions' samples).
+        pub mission: u64,
         pub step: u32,
         pub ee_sys_bit_per_j: f64,
         pub ee_global_bit_per_j: f64,
@@ -246,8 +262,27 @@ pub mod glo_msgs {
         pub decoded: Vec<u32>,
         pub reward: Vec<f64>,
         pub done: bool,
+        /// Per UAV: whether its gateway was up during the step.
+        pub gateway_up: Vec<bool>,
     }
     ros_message!(StepMetrics, "glo_msgs", "StepMetrics");
+
+    /// `glo_msgs/msg/Heartbeat`: a node's sign of life.
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Heartbeat {
+        pub header: Header,
+        /// The mission this sample belongs to (nodes ignore other missions' samples).
+        pub mission: u64,
+        /// `sim`, `association` or `gateway`.
+        pub node: String,
+        /// The gateway's UAV, -1 for the other nodes.
+        pub uav: i32,
+        /// Counts up from 0 at the node's start.
+        pub seq: u64,
+        /// The node stops in order.
+        pub leaving: bool,
+    }
+    ros_message!(Heartbeat, "glo_msgs", "Heartbeat");
 }
 
 /// The `.msg` files of `glo_msgs`, by message name (for bag writers that embed definitions).
@@ -259,6 +294,7 @@ pub const GLO_MSG_FILES: &[(&str, &str)] = &[
     ("LoraConfig", include_str!("../msg/LoraConfig.msg")),
     ("UavStatus", include_str!("../msg/UavStatus.msg")),
     ("StepMetrics", include_str!("../msg/StepMetrics.msg")),
+    ("Heartbeat", include_str!("../msg/Heartbeat.msg")),
 ];
 
 /// The `.msg` texts of the standard ROS 2 types above (fields and defaults as ROS 2 Jazzy

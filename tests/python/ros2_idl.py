@@ -11,7 +11,7 @@ the field annotations itself and cannot resolve builtins such as `str` from stri
 from dataclasses import dataclass, field
 
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import float64, int32, sequence, uint8, uint32
+from cyclonedds.idl.types import float64, int32, sequence, uint8, uint32, uint64
 
 
 def dds_type_name(package: str, name: str) -> str:
@@ -67,21 +67,25 @@ class PoseStamped(IdlStruct, typename=dds_type_name("geometry_msgs", "PoseStampe
 @dataclass
 class EdPositions(IdlStruct, typename=dds_type_name("glo_msgs", "EdPositions")):
     header: Header = field(default_factory=Header)
+    mission: uint64 = 0
     positions: sequence[Point] = field(default_factory=list)
 
 
 @dataclass
 class GainMatrix(IdlStruct, typename=dds_type_name("glo_msgs", "GainMatrix")):
     header: Header = field(default_factory=Header)
+    mission: uint64 = 0
     step: uint32 = 0
     n_uavs: uint32 = 0
     n_eds: uint32 = 0
     gain_db: sequence[float64] = field(default_factory=list)
+    gateway_up: sequence[bool] = field(default_factory=list)
 
 
 @dataclass
 class LoraConfig(IdlStruct, typename=dds_type_name("glo_msgs", "LoraConfig")):
     header: Header = field(default_factory=Header)
+    mission: uint64 = 0
     step: uint32 = 0
     spreading_factor: uint8 = 0
     tx_power_dbm: float64 = 0.0
@@ -90,6 +94,7 @@ class LoraConfig(IdlStruct, typename=dds_type_name("glo_msgs", "LoraConfig")):
 @dataclass
 class UavStatus(IdlStruct, typename=dds_type_name("glo_msgs", "UavStatus")):
     header: Header = field(default_factory=Header)
+    mission: uint64 = 0
     step: uint32 = 0
     propulsion_power_w: float64 = 0.0
     speed_mps: float64 = 0.0
@@ -101,6 +106,7 @@ class UavStatus(IdlStruct, typename=dds_type_name("glo_msgs", "UavStatus")):
 @dataclass
 class StepMetrics(IdlStruct, typename=dds_type_name("glo_msgs", "StepMetrics")):
     header: Header = field(default_factory=Header)
+    mission: uint64 = 0
     step: uint32 = 0
     ee_sys_bit_per_j: float64 = 0.0
     ee_global_bit_per_j: float64 = 0.0
@@ -112,11 +118,23 @@ class StepMetrics(IdlStruct, typename=dds_type_name("glo_msgs", "StepMetrics")):
     decoded: sequence[uint32] = field(default_factory=list)
     reward: sequence[float64] = field(default_factory=list)
     done: bool = False
+    gateway_up: sequence[bool] = field(default_factory=list)
+
+
+@dataclass
+class Heartbeat(IdlStruct, typename=dds_type_name("glo_msgs", "Heartbeat")):
+    header: Header = field(default_factory=Header)
+    mission: uint64 = 0
+    node: str = ""
+    uav: int32 = 0
+    seq: uint64 = 0
+    leaving: bool = False
 
 
 @dataclass
 class Association(IdlStruct, typename=dds_type_name("glo_msgs", "Association")):
     header: Header = field(default_factory=Header)
+    mission: uint64 = 0
     step: uint32 = 0
     uav_of_ed: sequence[int32] = field(default_factory=list)
     load: sequence[uint32] = field(default_factory=list)

@@ -78,6 +78,7 @@ def expected_topics(n_uavs):
         "/gains": "glo_msgs/msg/GainMatrix",
         "/association": "glo_msgs/msg/Association",
         "/metrics": "glo_msgs/msg/StepMetrics",
+        "/heartbeat": "glo_msgs/msg/Heartbeat",
     }
     for u in range(n_uavs):
         t |= {
@@ -166,12 +167,17 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
     bag, steps = mission["bag"], mission["steps"]
     # The summaries agree to 1e-9 relative (as tests/cli_mission.rs checks; sums may differ in
     # the last bit); the recorded positions below are bit for bit the trace's.
-    assert mission["mission"].keys() == mission["episode"].keys()
+    summary = dict(mission["mission"])
+    # The mission's key is in every keyed sample of the bag (checked below); nothing was dropped.
+    key = int(summary.pop("mission"), 16)
+    assert summary.pop("dropped") == {}
+    assert summary.pop("gateways")["events"] == []
+    assert summary.keys() == mission["episode"].keys()
     for k, v in mission["episode"].items():
         if isinstance(v, str):
-            assert mission["mission"][k] == v, k
+            assert summary[k] == v, k
         else:
-            assert mission["mission"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+            assert summary[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
     assert len(steps) == T
     ts = typestore()
     with Reader(bag) as r:
@@ -186,7 +192,7 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
                 assert top + "\n" == (MSGS / f"{msg}.msg").read_text() or top == (MSGS / f"{msg}.msg").read_text()
                 assert "\nMSG: std_msgs/Header\n" in c.msgdef.data
             (q,) = c.ext.offered_qos_profiles
-            if name == "/clock":
+            if name in ("/clock", "/heartbeat"):
                 assert (q.reliability, q.durability, q.depth) == (
                     QosReliability.BEST_EFFORT, QosDurability.VOLATILE, 1)
             elif name == "/eds":
@@ -205,7 +211,9 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
     # ended); /eds once. /clock is best effort and volatile: it holds the clock samples sent
     # after the sim's writer matched the recorder, i.e. the steps from some k on.
     for t in expected_topics(U):
-        want = {"/eds": 1, "/clock": counts["/clock"]}.get(t, T + 1 if t.endswith(("/pose", "/status")) else T)
+        # /heartbeat: every node's, every 100 ms while the mission ran (checked below).
+        want = {"/eds": 1, "/clock": counts["/clock"], "/heartbeat": counts["/heartbeat"]}.get(
+            t, T + 1 if t.endswith(("/pose", "/status")) else T)
         assert counts[t] == want, t
     clocks = [m.clock.sec + m.clock.nanosec * 1e-9 for _, m in got["/clock"]]
     assert T <= len(clocks) <= T + 1
@@ -236,6 +244,17 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
     assert [[p.x, p.y] for p in eds.positions] == mission["header"]["eds"]
     gains = [m for _, m in got["/gains"]]
     assert [g.step for g in gains] == list(range(T))
+    # The heartbeats of every node of the mission are in the bag, each node's counting up.
+    beats = {}
+    for _, m in got["/heartbeat"]:
+        beats.setdefault((m.node, m.uav), []).append(m.seq)
+    assert set(beats) == {("sim", -1), ("association", -1)} | {("gateway", u) for u in range(U)}, beats
+    assert all(s == sorted(s) for s in beats.values()), beats
+    # Every keyed sample of the bag carries the mission's key (the summary's mission id).
+    for t, msgs in got.items():
+        for _, m in msgs:
+            if hasattr(m, "mission"):
+                assert m.mission == key, t
     assert all((g.n_uavs, g.n_eds, len(g.gain_db)) == (U, V, U * V) for g in gains)
 
 
@@ -351,8 +370,10 @@ def write_rosbags_bag(src: Path, dst: Path, topics, ts):
 def test_a_rosbags_bag_replays_into_the_gateways(binaries, tmp_path):
     ts = typestore()
     original = tmp_path / "original"
-    glo("mission", *SCENARIO, *SHORT, "--policy", "heuristic", "--json", "--domain-id", 174,
-        "--record", original)
+    m = glo("mission", *SCENARIO, *SHORT, "--policy", "heuristic", "--json", "--domain-id", 174,
+            "--record", original)
+    # The live nodes join the recorded mission: they take only samples keyed with its id.
+    mission_id = json.loads(m.stdout)["mission"]
     sim_out = ["/clock", "/eds", "/gains"] + [f"/uav{u}/{b}" for u in range(U) for b in ("pose", "status")]
     played = tmp_path / "rosbags_bag"
     n = write_rosbags_bag(original, played, sim_out, ts)
@@ -360,8 +381,9 @@ def test_a_rosbags_bag_replays_into_the_gateways(binaries, tmp_path):
     assert "version: 9" in meta and "ros_distro: rosbags" in meta
 
     dom = ["--domain-id", "175", "--loopback"]
-    nodes = [start([BIN / "association_node", *SCENARIO, *SHORT, *dom], tmp_path / "association.log")]
-    nodes += [start([BIN / "gateway_node", *SCENARIO, *SHORT, *dom, "--uav", u, "--policy", "heuristic"],
+    joined = [*dom, "--mission-id", mission_id]
+    nodes = [start([BIN / "association_node", *SCENARIO, *SHORT, *joined], tmp_path / "association.log")]
+    nodes += [start([BIN / "gateway_node", *SCENARIO, *SHORT, *joined, "--uav", u, "--policy", "heuristic"],
                     tmp_path / f"gateway_{u}.log") for u in range(U)]
     answers = tmp_path / "answers"
     ready = tmp_path / "ready"

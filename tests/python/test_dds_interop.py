@@ -369,10 +369,15 @@ def pose_msg(t: int, x: float, y: float, frame: str = "map", stamp=None) -> idl.
     )
 
 
-def lora_msg(t: int, sf: int, tp: float) -> idl.LoraConfig:
+# The mission the sim and association node of the Cyclone-gateway test belong to; the Cyclone
+# gateway keys its LoRa configurations with it, which vouches for its setpoints.
+MISSION = 0xC0FFEE
+
+
+def lora_msg(t: int, sf: int, tp: float, mission: int = MISSION) -> idl.LoraConfig:
     sec, ns = stamp_of(t)
-    return idl.LoraConfig(header=idl.Header(stamp=idl.Time(sec, ns), frame_id=""), step=t,
-                          spreading_factor=sf, tx_power_dbm=tp)
+    return idl.LoraConfig(header=idl.Header(stamp=idl.Time(sec, ns), frame_id=""), mission=mission,
+                          step=t, spreading_factor=sf, tx_power_dbm=tp)
 
 
 def test_cyclone_gateway_flies_the_uav(binaries, cyclone, tmp_path):
@@ -384,9 +389,13 @@ def test_cyclone_gateway_flies_the_uav(binaries, cyclone, tmp_path):
     assoc = Inbox(dp, "rt/association", idl.Association)
     setpoint = DataWriter(dp, Topic(dp, "rt/uav0/setpoint", idl.PoseStamped), qos=WRITER_QOS)
     lora = DataWriter(dp, Topic(dp, "rt/uav0/lora_config", idl.LoraConfig), qos=WRITER_QOS)
+    # A second Cyclone participant that never sends a LoRa configuration of the mission: its
+    # setpoints must never fly the UAV.
+    stranger = cyclone(domain)
+    stranger_sp = DataWriter(stranger, Topic(stranger, "rt/uav0/setpoint", idl.PoseStamped), qos=WRITER_QOS)
 
     t0 = time.monotonic()
-    common = [*GW_SCENARIO, "--domain-id", domain, "--loopback"]
+    common = [*GW_SCENARIO, "--domain-id", domain, "--loopback", "--mission-id", f"{MISSION:x}"]
     sim = start([binaries["sim_node"], *common, "--step-timeout-s", "20", "--linger-s", "1"], tmp_path, "sim")
     association = start([binaries["association_node"], *common], tmp_path, "association")
     procs = (sim, association)
@@ -402,6 +411,8 @@ def test_cyclone_gateway_flies_the_uav(binaries, cyclone, tmp_path):
             if t == 1:
                 # Refused answers: the sim logs each and keeps waiting for step 1.
                 lora.write(lora_msg(t, 13, tp))                      # SF out of the table
+                lora.write(lora_msg(t, sf, tp, mission=0xBAD))       # another mission's
+                stranger_sp.write(pose_msg(t, 900.0, 900.0))         # a participant never vouched
                 setpoint.write(pose_msg(t, math.nan, ny))            # not finite
                 setpoint.write(pose_msg(t, nx, ny, frame="odom"))    # not in frame `map`
                 setpoint.write(pose_msg(t, nx, ny, stamp=(0, 750_000_000)))  # no step's sim time
@@ -410,6 +421,7 @@ def test_cyclone_gateway_flies_the_uav(binaries, cyclone, tmp_path):
                 assert late is None, "the sim completed step 1 on refused setpoints"
                 refused = log_of(tmp_path, "sim")
                 for what in ("refused a LoRa configuration outside the scenario's tables",
+                             "ignored a sample of mission 0000000000000bad (this is mission 0000000000c0ffee)",
                              "refused a setpoint: it must be finite and in frame `map`",
                              "refused a setpoint whose stamp is no step's sim time"):
                     assert what in refused, f"the sim did not log `{what}`:\n{refused}"
@@ -443,5 +455,12 @@ def test_cyclone_gateway_flies_the_uav(binaries, cyclone, tmp_path):
             stop(p)
     summary = json.loads((tmp_path / "sim.out").read_text())
     assert summary["steps"] == GW_STEPS and summary["uavs"] == 1, summary
+    assert summary["mission"] == f"{MISSION:016x}"
+    # Each drop is counted under its topic: the refused ones, the other mission's LoRa
+    # configuration, and the stranger's setpoint, which waited for a voucher that never came.
+    assert summary["dropped"] == {
+        "/uav0/lora_config": {"other_mission": 1, "refused": 1},
+        "/uav0/setpoint": {"refused": 3, "unvouched": 1},
+    }, summary["dropped"]
     assert "inputs were refused during the mission" in log_of(tmp_path, "sim")
     print(f"\nCyclone flew {GW_STEPS} steps as gateway 0 ({time.monotonic() - t0:.1f} s): {flown}")

@@ -70,7 +70,16 @@ def test_the_launch_file_declares_its_arguments_and_one_gateway_per_uav():
     assert all(c[c.index("--config") + 1] == config for c in cmds)
     with open(config, "rb") as f:
         cfg = tomllib.load(f)
+    # A fresh mission id per launch, the same for every process.
+    mission = cfg["suite"].pop("mission_id")
+    assert len(mission) == 16 and int(mission, 16) >= 0, mission
     assert cfg == {"suite": {"namespace": "/", "domain_id": 121, "realtime": False}, "gateway": {"policy": "heuristic"}}
+    _, again = launch({"uavs": "3", "policy": "heuristic", "domain_id": "121"})
+    with open(again[0].kwargs["cmd"][again[0].kwargs["cmd"].index("--config") + 1], "rb") as f:
+        assert tomllib.load(f)["suite"]["mission_id"] != mission
+    _, fixed = launch({"uavs": "3", "policy": "heuristic", "domain_id": "121", "mission_id": "0xABC"})
+    with open(fixed[0].kwargs["cmd"][fixed[0].kwargs["cmd"].index("--config") + 1], "rb") as f:
+        assert tomllib.load(f)["suite"]["mission_id"] == "abc"
 
 
 def close(a, b, path="summary"):
@@ -114,5 +123,9 @@ def test_the_processes_it_starts_fly_the_mission_of_glo_episode():
         cwd=ROOT, check=True, capture_output=True, text=True).stdout)
     for k in ("policy", "episodes"):
         episode.pop(k)
+    with open(procs[0].kwargs["cmd"][procs[0].kwargs["cmd"].index("--config") + 1], "rb") as f:
+        assert mission.pop("mission") == tomllib.load(f)["suite"]["mission_id"]
+    assert mission.pop("dropped") == {}
+    assert mission.pop("gateways") == {"up_steps": [400, 400], "events": []}
     close(mission, episode)
     assert mission["steps"] == 400 and mission["uavs"] == 2

@@ -32,7 +32,8 @@ STD_TYPES = [
     "rosgraph_msgs/msg/Clock",
 ]
 CDR_LE_HEADER = b"\x00\x01\x00\x00"  # representation id CDR_LE, options 0
-INTS = {"uint8": (0, 2**8 - 1), "int32": (-(2**31), 2**31 - 1), "uint32": (0, 2**32 - 1)}
+INTS = {"uint8": (0, 2**8 - 1), "int32": (-(2**31), 2**31 - 1), "uint32": (0, 2**32 - 1),
+        "uint64": (0, 2**64 - 1)}
 
 
 @pytest.fixture(scope="session")

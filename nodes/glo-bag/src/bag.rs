@@ -390,6 +390,20 @@ impl Bag {
         })
     }
 
+    /// Reads an MCAP file's bytes exactly as `Bag::open` reads the file (the fuzz targets'
+    /// entry point, `fuzz/`); `path` names it in errors and becomes `Bag::mcap`.
+    pub fn from_mcap_bytes(buf: &[u8], path: &Path) -> Result<Bag> {
+        let (channels, messages, truncated) = read_mcap_bytes(buf, path)?;
+        Ok(Bag {
+            dir: None,
+            mcap: path.to_path_buf(),
+            metadata: None,
+            channels,
+            messages,
+            truncated,
+        })
+    }
+
     /// The channel of `topic`.
     pub fn channel(&self, topic: &str) -> Option<&ChannelInfo> {
         self.channels.values().find(|c| c.topic == topic)
@@ -728,11 +742,16 @@ type Read = (BTreeMap<u16, ChannelInfo>, Vec<BagMessage>, Option<String>);
 /// (and a chunk's uncompressed size against `MAX_CHUNK_BYTES`) before anything is allocated.
 fn read_mcap(path: &Path) -> Result<Read> {
     let buf = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    read_mcap_bytes(&buf, path)
+}
+
+/// `read_mcap` of the file's bytes `buf`; `path` names the file in errors.
+fn read_mcap_bytes(buf: &[u8], path: &Path) -> Result<Read> {
     let what = |e: String| format!("{} is not a readable MCAP file: {e}", path.display());
     if buf.len() < 8 || &buf[..8] != mcap::MAGIC {
         bail!(what("it does not start with the MCAP magic".into()));
     }
-    match header_profile(&buf).as_deref() {
+    match header_profile(buf).as_deref() {
         Some("ros2") => {}
         Some(p) => bail!(what(format!(
             "its profile is `{p}`, not `ros2` (it is no rosbag2 file)"
@@ -740,11 +759,7 @@ fn read_mcap(path: &Path) -> Result<Read> {
         None => bail!(what("it has no header record after the magic".into())),
     }
     let complete = buf.len() >= 16 && &buf[buf.len() - 8..] == mcap::MAGIC;
-    let data = if complete {
-        &buf[..buf.len() - 8]
-    } else {
-        &buf[..]
-    };
+    let data = if complete { &buf[..buf.len() - 8] } else { buf };
     let mut recs = Records::default();
     let walked = walk(data, 8, |_, op, body| {
         if op != op::CHUNK {

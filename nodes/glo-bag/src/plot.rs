@@ -58,6 +58,12 @@ impl MissionView {
     pub fn from_trace(path: &Path, episode: u64) -> Result<MissionView> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        MissionView::from_trace_str(&text, path, episode)
+    }
+
+    /// `from_trace` of a trace file's text (the fuzz targets' entry point, `fuzz/`); `path`
+    /// names it in errors.
+    pub fn from_trace_str(text: &str, path: &Path, episode: u64) -> Result<MissionView> {
         let mut lines = text
             .lines()
             .enumerate()

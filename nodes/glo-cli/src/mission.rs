@@ -71,6 +71,11 @@ pub struct MissionArgs {
     /// MAVLink 2 signing key file for both ends (64 hex digits, or a passphrase).
     #[arg(long, value_name = "FILE")]
     mavlink_signing_key: Option<PathBuf>,
+    /// The mission id (1 to 16 hex digits) keyed into every sample of this mission; nodes take
+    /// no sample of another mission on the same domain (an orphan node, a second mission, a
+    /// replayed bag) and count them. Default: a fresh random id, printed at the start.
+    #[arg(long, value_name = "HEX")]
+    mission_id: Option<glo_ros::mission::MissionId>,
     /// Suite description, read at run time (default: the built-in nodes/glo-cli/suite.toml).
     #[arg(long, value_name = "FILE.toml")]
     suite: Option<PathBuf>,
@@ -180,6 +185,9 @@ pub fn mission(args: MissionArgs) -> Result<()> {
     std::fs::write(&scenario_path, sc.to_toml_string())
         .with_context(|| format!("writing {}", scenario_path.display()))?;
     let domain_id = glo_ros::dds::domain_id(args.domain_id)?;
+    let mission = args
+        .mission_id
+        .unwrap_or_else(glo_ros::mission::MissionId::random);
     let vehicle = match &args.mavlink {
         Some(url) => {
             let rest = url.strip_prefix("udpin:").with_context(|| {
@@ -206,6 +214,7 @@ pub fn mission(args: MissionArgs) -> Result<()> {
             loopback: Some(!args.network),
             realtime: Some(args.realtime),
             step_timeout_s: Some(args.step_timeout_s),
+            mission_id: Some(mission.to_string()),
             mavlink_vehicle: vehicle,
             mavlink_signing_key: signing_key,
         },
@@ -236,6 +245,7 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         seed = model.scenario.seed,
         policy = %policy_name,
         domain_id,
+        mission = %mission,
         processes = processes.len(),
         run_dir = %run_dir.display(),
         "starting the node suite"
@@ -259,16 +269,89 @@ pub fn mission(args: MissionArgs) -> Result<()> {
     .map_err(interrupted)?;
     let summary: EpisodeSummary = serde_json::from_str(&main_stdout)
         .with_context(|| format!("the sim node's summary does not parse: {main_stdout:?}"))?;
+    let isolation: Isolation = serde_json::from_str(&main_stdout).with_context(|| {
+        format!("the sim node's summary has no mission and drop counts: {main_stdout:?}")
+    })?;
     if temporary {
         let _ = std::fs::remove_dir_all(&run_dir);
     }
     if args.json {
-        println!(
-            "{}",
-            crate::summary_json(&summary, &policy_name, &model, 1, None)?
-        );
+        let mut v: serde_json::Value = serde_json::from_str(&crate::summary_json(
+            &summary,
+            &policy_name,
+            &model,
+            1,
+            None,
+        )?)?;
+        let o = v.as_object_mut().expect("a summary is an object");
+        o.insert("mission".into(), serde_json::json!(isolation.mission));
+        o.insert("dropped".into(), isolation.dropped.clone());
+        o.insert("gateways".into(), isolation.gateways.clone());
+        println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         crate::print_table(&policy_name, &model, 1, &summary);
+        println!("{:<34} {}", "mission", isolation.mission);
+        println!(
+            "{:<34} {}",
+            "samples dropped by the sim",
+            isolation.dropped_line()
+        );
+        println!(
+            "{:<34} {}",
+            "gateway losses and rejoins",
+            isolation.gateway_line()
+        );
     }
     Ok(())
+}
+
+/// What the sim's summary says of the mission's isolation: its id and the samples it dropped.
+#[derive(serde::Deserialize)]
+struct Isolation {
+    mission: String,
+    /// topic -> why -> count.
+    dropped: serde_json::Value,
+    /// Steps flown with each gateway up, and the losses and rejoins.
+    gateways: serde_json::Value,
+}
+
+impl Isolation {
+    /// `none`, or `step S: gateway U lost, ...`.
+    fn gateway_line(&self) -> String {
+        let events: Vec<String> = self.gateways["events"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .map(|e| {
+                format!(
+                    "step {}: gateway {} {}",
+                    e["step"],
+                    e["uav"],
+                    e["event"].as_str().unwrap_or("?")
+                )
+            })
+            .collect();
+        if events.is_empty() {
+            "none".into()
+        } else {
+            events.join(", ")
+        }
+    }
+
+    /// `none`, or `TOPIC: N why, ...`.
+    fn dropped_line(&self) -> String {
+        let Some(o) = self.dropped.as_object().filter(|o| !o.is_empty()) else {
+            return "none".into();
+        };
+        o.iter()
+            .flat_map(|(topic, kinds)| {
+                kinds
+                    .as_object()
+                    .into_iter()
+                    .flatten()
+                    .map(move |(k, n)| format!("{topic}: {n} {k}"))
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
 }

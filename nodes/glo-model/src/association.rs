@@ -40,6 +40,23 @@ pub fn gain_based(
     load: &mut [usize],
     out: &mut [i32],
 ) -> Result<(), ModelError> {
+    gain_based_among(cfg, altitude_m, gains, uavs, eds, None, load, out)
+}
+
+/// Algorithm 1 over the UAVs whose gateway is up (`up[u]`; `None`: all): the others take no
+/// ED, and their EDs go to the remaining UAVs (re-association after a gateway loss).
+#[allow(clippy::too_many_arguments)]
+pub fn gain_based_among(
+    cfg: &AssociationCfg,
+    altitude_m: f64,
+    gains: &GainMatrix,
+    uavs: &[Vector2<f64>],
+    eds: &[Vector2<f64>],
+    up: Option<&[bool]>,
+    load: &mut [usize],
+    out: &mut [i32],
+) -> Result<(), ModelError> {
+    let is_up = |u: usize| up.map_or(true, |m| m.get(u).copied().unwrap_or(true));
     load.iter_mut().for_each(|l| *l = 0);
     for (v, ed) in eds.iter().enumerate() {
         let mut best = UNASSOCIATED;
@@ -54,7 +71,8 @@ pub fn gain_based(
                     value: gains.get(u, v),
                 });
             }
-            if load[u] < cfg.quota && in_range(cfg, altitude_m, q, ed) && g > best_gain {
+            if is_up(u) && load[u] < cfg.quota && in_range(cfg, altitude_m, q, ed) && g > best_gain
+            {
                 best = u as i32;
                 best_gain = g;
             }
@@ -78,9 +96,26 @@ pub fn random<R: Rng>(
     load: &mut [usize],
     out: &mut [i32],
 ) {
+    random_among(cfg, altitude_m, uavs, eds, None, rng, load, out)
+}
+
+/// Random association over the UAVs whose gateway is up (`up[u]`; `None`: all).
+#[allow(clippy::too_many_arguments)]
+pub fn random_among<R: Rng>(
+    cfg: &AssociationCfg,
+    altitude_m: f64,
+    uavs: &[Vector2<f64>],
+    eds: &[Vector2<f64>],
+    up: Option<&[bool]>,
+    rng: &mut R,
+    load: &mut [usize],
+    out: &mut [i32],
+) {
+    let is_up = |u: usize| up.map_or(true, |m| m.get(u).copied().unwrap_or(true));
     load.iter_mut().for_each(|l| *l = 0);
     for (v, ed) in eds.iter().enumerate() {
-        let eligible = |u: usize| load[u] < cfg.quota && in_range(cfg, altitude_m, &uavs[u], ed);
+        let eligible =
+            |u: usize| is_up(u) && load[u] < cfg.quota && in_range(cfg, altitude_m, &uavs[u], ed);
         let n = (0..uavs.len()).filter(|&u| eligible(u)).count();
         out[v] = if n == 0 {
             UNASSOCIATED
@@ -107,6 +142,10 @@ pub struct Associator {
     env_index: u64,
     rng: ChaCha8Rng,
     load: Vec<usize>,
+    /// Per UAV: whether its gateway is up (all, unless `set_up` said otherwise).
+    up: Vec<bool>,
+    /// The fixed scheme recomputes when the set of gateways that are up changes.
+    up_changed: bool,
 }
 
 impl Associator {
@@ -119,7 +158,26 @@ impl Associator {
             env_index,
             rng: rng::stream(sc.seed, Purpose::Association, env_index, 0, 0),
             load: vec![0; sc.uav.count],
+            up: vec![true; sc.uav.count],
+            up_changed: false,
         }
+    }
+
+    /// Which UAVs' gateways are up from now on (`up[u]`); the others take no ED, and the
+    /// fixed scheme assigns anew over the UAVs that remain.
+    pub fn set_up(&mut self, up: &[bool]) {
+        let up: Vec<bool> = (0..self.up.len())
+            .map(|u| up.get(u).copied().unwrap_or(true))
+            .collect();
+        if up != self.up {
+            self.up = up;
+            self.up_changed = true;
+        }
+    }
+
+    /// Per UAV: whether its gateway is up.
+    pub fn up(&self) -> &[bool] {
+        &self.up
     }
 
     /// Restarts the random stream for episode `episode`.
@@ -139,17 +197,88 @@ impl Associator {
         out: &mut [i32],
     ) -> Result<(), ModelError> {
         let h = self.altitude_m;
+        let changed = std::mem::take(&mut self.up_changed);
+        let up = Some(self.up.as_slice());
         match self.cfg.scheme {
-            AssociationScheme::Fixed if t > 0 => Ok(()),
+            AssociationScheme::Fixed if t > 0 && !changed => Ok(()),
             AssociationScheme::Gain | AssociationScheme::Fixed => {
-                gain_based(&self.cfg, h, gains, uavs, eds, &mut self.load, out)
+                gain_based_among(&self.cfg, h, gains, uavs, eds, up, &mut self.load, out)
             }
             AssociationScheme::Random => {
-                random(&self.cfg, h, uavs, eds, &mut self.rng, &mut self.load, out);
+                random_among(
+                    &self.cfg,
+                    h,
+                    uavs,
+                    eds,
+                    up,
+                    &mut self.rng,
+                    &mut self.load,
+                    out,
+                );
                 Ok(())
             }
         }
     }
+}
+
+/// The first constraint of Algorithm 1 that an assignment A[t] of step `t` breaks, if any:
+/// an index out of range, an ED on a UAV whose gateway is down (`up[u]` false), a UAV over its
+/// quota Lambda_max, or (for the schemes that test the
+/// range every step: gain-based and random, and the fixed scheme at t = 0) an ED out of R_comm
+/// of its UAV. What the sim checks of an association it did not compute.
+pub fn violation(
+    cfg: &AssociationCfg,
+    altitude_m: f64,
+    t: usize,
+    uavs: &[Vector2<f64>],
+    eds: &[Vector2<f64>],
+    up: &[bool],
+    uav_of_ed: &[i32],
+) -> Option<String> {
+    if uav_of_ed.len() != eds.len() {
+        return Some(format!("{} entries for {} EDs", uav_of_ed.len(), eds.len()));
+    }
+    let n = uavs.len();
+    if let Some(v) = uav_of_ed
+        .iter()
+        .position(|&a| a < UNASSOCIATED || a >= n as i32)
+    {
+        return Some(format!(
+            "ED {v} is given UAV {}, not one of -1..{n}",
+            uav_of_ed[v]
+        ));
+    }
+    if let Some(v) = uav_of_ed
+        .iter()
+        .position(|&a| a >= 0 && !up.get(a as usize).copied().unwrap_or(true))
+    {
+        return Some(format!(
+            "ED {v} is given UAV {}, whose gateway is down",
+            uav_of_ed[v]
+        ));
+    }
+    let load = loads(uav_of_ed, n);
+    if let Some(u) = load.iter().position(|&l| l as usize > cfg.quota) {
+        return Some(format!(
+            "UAV {u} serves {} EDs, over the quota Lambda_max = {}",
+            load[u], cfg.quota
+        ));
+    }
+    let ranged = match cfg.scheme {
+        AssociationScheme::Gain | AssociationScheme::Random => true,
+        AssociationScheme::Fixed => t == 0,
+    };
+    if ranged {
+        for (v, &a) in uav_of_ed.iter().enumerate() {
+            if a >= 0 && !in_range(cfg, altitude_m, &uavs[a as usize], &eds[v]) {
+                return Some(format!(
+                    "ED {v} is given UAV {a}, out of its range R_comm = {} m",
+                    cfg.r_comm_m
+                ));
+            }
+        }
+    }
+    None
 }
 
 /// The number of EDs each of `n_uavs` UAVs serves under an assignment.
@@ -161,4 +290,130 @@ pub fn loads(uav_of_ed: &[i32], n_uavs: usize) -> Vec<u32> {
         }
     }
     l
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn violations_name_the_broken_constraint() {
+        let cfg = AssociationCfg {
+            quota: 2,
+            r_comm_m: 500.0,
+            ..AssociationCfg::default()
+        };
+        // Altitude 150 m: an ED 470 m away horizontally is 493 m away in 3-D (in range), one
+        // 480 m away is 502.9 m away (out of range).
+        let uavs = [Vector2::new(0.0, 0.0), Vector2::new(1000.0, 0.0)];
+        let eds = [
+            Vector2::new(470.0, 0.0),
+            Vector2::new(480.0, 0.0),
+            Vector2::new(1000.0, 10.0),
+            Vector2::new(1000.0, 20.0),
+            Vector2::new(1000.0, 30.0),
+        ];
+        let ok = [0, -1, 1, 1, -1];
+        assert_eq!(
+            violation(&cfg, 150.0, 3, &uavs, &eds, &[true, true], &ok),
+            None
+        );
+        let short = violation(&cfg, 150.0, 3, &uavs, &eds, &[true, true], &ok[..4]).unwrap();
+        assert!(short.contains("4 entries for 5 EDs"), "{short}");
+        let idx = violation(
+            &cfg,
+            150.0,
+            3,
+            &uavs,
+            &eds,
+            &[true, true],
+            &[0, -1, 2, 1, -1],
+        )
+        .unwrap();
+        assert!(idx.contains("ED 2 is given UAV 2"), "{idx}");
+        let quota = violation(
+            &cfg,
+            150.0,
+            3,
+            &uavs,
+            &eds,
+            &[true, true],
+            &[0, -1, 1, 1, 1],
+        )
+        .unwrap();
+        assert!(quota.contains("UAV 1 serves 3 EDs"), "{quota}");
+        let range = violation(
+            &cfg,
+            150.0,
+            3,
+            &uavs,
+            &eds,
+            &[true, true],
+            &[0, 0, 1, 1, -1],
+        )
+        .unwrap();
+        assert!(
+            range.contains("ED 1 is given UAV 0, out of its range"),
+            "{range}"
+        );
+        // The fixed scheme tests the range at t = 0 only (its UAVs fly away from their EDs).
+        let fixed = AssociationCfg {
+            scheme: AssociationScheme::Fixed,
+            ..cfg.clone()
+        };
+        assert!(violation(
+            &fixed,
+            150.0,
+            0,
+            &uavs,
+            &eds,
+            &[true, true],
+            &[0, 0, 1, 1, -1]
+        )
+        .is_some());
+        assert_eq!(
+            violation(
+                &fixed,
+                150.0,
+                1,
+                &uavs,
+                &eds,
+                &[true, true],
+                &[0, 0, 1, 1, -1]
+            ),
+            None
+        );
+        let down = violation(&cfg, 150.0, 3, &uavs, &eds, &[true, false], &ok).unwrap();
+        assert!(
+            down.contains("ED 2 is given UAV 1, whose gateway is down"),
+            "{down}"
+        );
+    }
+
+    #[test]
+    fn a_lost_gateways_eds_go_to_the_uavs_that_remain() {
+        let sc = Scenario::default();
+        let m = crate::Model::new(sc.clone()).unwrap();
+        let env = crate::Env::new(std::sync::Arc::new(m.clone()), 0);
+        let (g, pos) = (env.gains(), env.positions());
+        let mut a = Associator::new(&sc, 0);
+        let mut all = vec![0; m.n_eds()];
+        a.assign(0, g, pos, &m.eds, &mut all).unwrap();
+        a.set_up(&[true, false]);
+        let mut one = vec![0; m.n_eds()];
+        a.assign(1, g, pos, &m.eds, &mut one).unwrap();
+        // Independently: each ED that UAV 0 can take (in range, quota left, in index order).
+        let mut load = 0;
+        for v in 0..m.n_eds() {
+            let take = load < sc.association.quota
+                && in_range(&sc.association, sc.uav.altitude_m, &pos[0], &m.eds[v]);
+            assert_eq!(one[v], if take { 0 } else { UNASSOCIATED }, "ED {v}");
+            load += usize::from(take);
+        }
+        assert!(all.contains(&1) && !one.contains(&1));
+        assert_eq!(
+            violation(&sc.association, 150.0, 1, pos, &m.eds, a.up(), &one),
+            None
+        );
+    }
 }

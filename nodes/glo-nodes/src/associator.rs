@@ -6,8 +6,9 @@
 use std::collections::BTreeMap;
 use std::pin::Pin;
 use std::sync::Arc;
+use std::time::Instant;
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, bail, Result};
 use futures::{Stream, StreamExt};
 use glo_model::association::{loads, Associator, UNASSOCIATED};
 use glo_model::channel::GainMatrix as ModelGains;
@@ -17,13 +18,16 @@ use glo_msgs::geometry_msgs::PoseStamped;
 use glo_msgs::glo_msgs::{AssociatedEds, Association, EdPositions, GainMatrix};
 use ros2_client::Node;
 
+use glo_ros::liveness::{self, Change, Peer, Peers};
+use glo_ros::mission::{self, Dropped, MissionId, Offer, Participant, Tally, Vouched};
 use glo_ros::topics::Topics;
 use glo_ros::{dds, wire};
 
 enum Incoming {
-    Eds(EdPositions),
-    Gains(GainMatrix),
-    Pose(usize, PoseStamped),
+    Heartbeat(Participant, glo_msgs::glo_msgs::Heartbeat),
+    Eds(Participant, EdPositions),
+    Gains(Participant, GainMatrix),
+    Pose(Participant, usize, PoseStamped),
     ReadError(String, String),
 }
 
@@ -35,6 +39,12 @@ pub enum InputError {
     #[error("ED positions: ED {0} is not finite")]
     EdNotFinite(usize),
     #[error(
+        "ED positions: a second, different layout (ED {ed} moved); a mission has one ED layout"
+    )]
+    EdLayoutChanged { ed: usize },
+    #[error("ignored a sample of mission {key} (this is mission {mission})")]
+    OtherMission { key: MissionId, mission: MissionId },
+    #[error(
         "gains of step {step}: shape {got_u} x {got_v} ({len} values), the scenario is {u} x {v}"
     )]
     GainShape {
@@ -45,6 +55,8 @@ pub enum InputError {
         u: usize,
         v: usize,
     },
+    #[error("gains of step {step}: gateway_up has {len} entries, the scenario has {u} UAVs")]
+    GatewayMask { step: u32, len: usize, u: usize },
     #[error("pose of UAV {uav}: stamp is no step's sim time")]
     PoseStamp { uav: usize },
     #[error("pose of UAV {uav} at step {step} is not finite or not in frame `map`")]
@@ -56,15 +68,26 @@ pub enum InputError {
     },
 }
 
+impl InputError {
+    /// The column of the drop tally it counts in.
+    pub fn kind(&self) -> Dropped {
+        match self {
+            InputError::OtherMission { .. } => Dropped::OtherMission,
+            _ => Dropped::Refused,
+        }
+    }
+}
+
 /// The association node's state: ED positions, and per step the gains and the UAV poses.
 pub struct AssociationState {
     model: Arc<Model>,
     associator: Associator,
     eds: Option<Vec<Vector2<f64>>>,
-    gains: BTreeMap<u32, Vec<f64>>,
+    gains: BTreeMap<u32, (Vec<f64>, Vec<bool>)>,
     poses: BTreeMap<u32, Vec<Option<Vector2<f64>>>>,
     assoc: Vec<i32>,
     last_done: Option<u32>,
+    mission: MissionId,
 }
 
 /// One step's output.
@@ -75,8 +98,8 @@ pub struct Assigned {
 }
 
 impl AssociationState {
-    /// A fresh state for the scenario's mission (environment 0, episode 0).
-    pub fn new(model: Arc<Model>) -> Self {
+    /// A fresh state for mission `mission` of the scenario (environment 0, episode 0).
+    pub fn new(model: Arc<Model>, mission: MissionId) -> Self {
         let v = model.n_eds();
         AssociationState {
             associator: Associator::new(&model.scenario, 0),
@@ -86,11 +109,21 @@ impl AssociationState {
             poses: BTreeMap::new(),
             assoc: vec![UNASSOCIATED; v],
             last_done: None,
+            mission,
         }
     }
 
-    /// Files the ED positions.
+    /// Refuses a keyed sample of another mission.
+    fn check_mission<M: mission::Keyed>(&self, m: &M) -> Result<(), InputError> {
+        mission::check(self.mission, m).map_err(|key| InputError::OtherMission {
+            key,
+            mission: self.mission,
+        })
+    }
+
+    /// Files the ED positions (once: the same layout again is fine, another one is refused).
     pub fn on_eds(&mut self, m: &EdPositions) -> Result<(), InputError> {
+        self.check_mission(m)?;
         let expected = self.model.n_eds();
         if m.positions.len() != expected {
             return Err(InputError::EdCount {
@@ -105,12 +138,20 @@ impl AssociationState {
         {
             return Err(InputError::EdNotFinite(i));
         }
-        self.eds = Some(m.positions.iter().map(|p| Vector2::new(p.x, p.y)).collect());
+        let layout: Vec<Vector2<f64>> =
+            m.positions.iter().map(|p| Vector2::new(p.x, p.y)).collect();
+        if let Some(old) = &self.eds {
+            if let Some(ed) = (0..old.len()).find(|&i| old[i] != layout[i]) {
+                return Err(InputError::EdLayoutChanged { ed });
+            }
+        }
+        self.eds = Some(layout);
         Ok(())
     }
 
     /// Files a gain matrix.
     pub fn on_gains(&mut self, m: GainMatrix) -> Result<(), InputError> {
+        self.check_mission(&m)?;
         let (u, v) = (self.model.n_uavs(), self.model.n_eds());
         if m.n_uavs as usize != u || m.n_eds as usize != v || m.gain_db.len() != u * v {
             return Err(InputError::GainShape {
@@ -122,8 +163,15 @@ impl AssociationState {
                 v,
             });
         }
+        if !(m.gateway_up.is_empty() || m.gateway_up.len() == u) {
+            return Err(InputError::GatewayMask {
+                step: m.step,
+                len: m.gateway_up.len(),
+                u,
+            });
+        }
         if self.last_done.is_none_or(|d| m.step > d) {
-            self.gains.insert(m.step, m.gain_db);
+            self.gains.insert(m.step, (m.gain_db, m.gateway_up));
         }
         Ok(())
     }
@@ -152,7 +200,13 @@ impl AssociationState {
                 .get(s)
                 .is_some_and(|p| p.iter().all(Option::is_some))
         })?;
-        let g = self.gains.remove(&step).expect("found above");
+        let (g, up) = self.gains.remove(&step).expect("found above");
+        // The gateways the sim says are up at this step (empty: all); the others take no ED.
+        self.associator.set_up(&if up.is_empty() {
+            vec![true; self.model.n_uavs()]
+        } else {
+            up
+        });
         let uavs: Vec<Vector2<f64>> = self.poses[&step]
             .iter()
             .map(|p| p.expect("checked"))
@@ -181,6 +235,7 @@ impl AssociationState {
                     .collect();
                 AssociatedEds {
                     header: wire::header(step as usize, dt, wire::MAP_FRAME),
+                    mission: self.mission.0,
                     step,
                     uav: k as u32,
                     positions: ids
@@ -195,6 +250,7 @@ impl AssociationState {
         Some(Ok(Assigned {
             association: Association {
                 header: wire::header(step as usize, dt, ""),
+                mission: self.mission.0,
                 step,
                 load: loads(&self.assoc, u),
                 uav_of_ed: self.assoc.clone(),
@@ -204,8 +260,24 @@ impl AssociationState {
     }
 }
 
+/// The error when the sim is among `changes` as lost: a node without its sim has nothing to do
+/// (a sim that leaves in order ends its mission, and the node stays up until stopped).
+pub fn sim_lost(changes: Vec<Change>) -> Option<String> {
+    changes.contains(&Change::Lost(Peer::Sim)).then(|| {
+        format!(
+            "the sim node is gone: no heartbeat for {:.1} s (it died, or the network to it did)",
+            liveness::LEASE.as_secs_f64()
+        )
+    })
+}
+
 /// Runs the association node on `node` until SIGINT/SIGTERM.
-pub async fn run(model: Arc<Model>, topics: &Topics, node: &mut Node) -> Result<()> {
+pub async fn run(
+    model: Arc<Model>,
+    topics: &Topics,
+    node: &mut Node,
+    mission: MissionId,
+) -> Result<()> {
     let n = model.n_uavs();
     let eds_sub = dds::subscription(node, &topics.eds())?;
     let gains_sub = dds::subscription(node, &topics.gains())?;
@@ -213,51 +285,111 @@ pub async fn run(model: Arc<Model>, topics: &Topics, node: &mut Node) -> Result<
         .map(|u| dds::subscription(node, &topics.pose(u)))
         .collect::<Result<Vec<_>, _>>()?;
     let assoc_pub = dds::publisher(node, &topics.association())?;
+    let hb_sub = dds::subscription(node, &topics.heartbeat())?;
+    let hb_pub = dds::publisher(node, &topics.heartbeat())?;
     let cell_pubs = (0..n)
         .map(|u| dds::publisher(node, &topics.associated_eds(u)))
         .collect::<Result<Vec<_>, _>>()?;
     let mut streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
+        Box::pin(hb_sub.async_stream().map(|r| match r {
+            Ok((m, i)) => Incoming::Heartbeat(Participant::of(&i), m),
+            Err(e) => Incoming::ReadError(topics.heartbeat().ros(), format!("{e:?}")),
+        })),
         Box::pin(eds_sub.async_stream().map(|r| match r {
-            Ok((m, _)) => Incoming::Eds(m),
-            Err(e) => Incoming::ReadError("eds".into(), format!("{e:?}")),
+            Ok((m, i)) => Incoming::Eds(Participant::of(&i), m),
+            Err(e) => Incoming::ReadError(topics.eds().ros(), format!("{e:?}")),
         })),
         Box::pin(gains_sub.async_stream().map(|r| match r {
-            Ok((m, _)) => Incoming::Gains(m),
-            Err(e) => Incoming::ReadError("gains".into(), format!("{e:?}")),
+            Ok((m, i)) => Incoming::Gains(Participant::of(&i), m),
+            Err(e) => Incoming::ReadError(topics.gains().ros(), format!("{e:?}")),
         })),
     ];
     for (u, s) in pose_subs.iter().enumerate() {
         streams.push(Box::pin(s.async_stream().map(move |r| match r {
-            Ok((m, _)) => Incoming::Pose(u, m),
-            Err(e) => Incoming::ReadError(format!("uav{u}/pose"), format!("{e:?}")),
+            Ok((m, i)) => Incoming::Pose(Participant::of(&i), u, m),
+            Err(e) => Incoming::ReadError(topics.pose(u).ros(), format!("{e:?}")),
         })));
     }
     let mut incoming = futures::stream::select_all(streams);
-    let mut state = AssociationState::new(Arc::clone(&model));
+    let mut state = AssociationState::new(Arc::clone(&model), mission);
+    // Poses are taken from the participants that sent this mission's ED layout or gains.
+    let mut vouched: Vouched<(usize, PoseStamped)> = Vouched::default();
+    let mut tally = Tally::default();
+    let mut peers = Peers::default();
+    let mut beat = tokio::time::interval(liveness::PERIOD);
+    let mut seq = 0u64;
     let shutdown = dds::shutdown_signal();
     tokio::pin!(shutdown);
     tracing::info!(
         uavs = n,
         eds = model.n_eds(),
         scheme = ?model.scenario.association.scheme,
+        mission = %mission,
         "association node up"
     );
     loop {
         let msg = tokio::select! {
             m = incoming.next() => m.ok_or_else(|| anyhow!("subscriptions closed"))?,
+            _ = beat.tick() => {
+                hb_pub
+                    .async_publish(Peer::Association.heartbeat(mission, seq, false))
+                    .await
+                    .map_err(|e| anyhow!("publishing the heartbeat: {e:?}"))?;
+                seq += 1;
+                if let Some(lost) = sim_lost(peers.expire(Instant::now(), liveness::LEASE)) {
+                    bail!("{lost}");
+                }
+                continue;
+            }
             _ = &mut shutdown => break,
         };
-        let r = match msg {
-            Incoming::Eds(m) => state.on_eds(&m),
-            Incoming::Gains(m) => state.on_gains(m),
-            Incoming::Pose(u, m) => state.on_pose(u, &m),
-            Incoming::ReadError(topic, e) => {
-                tracing::warn!(topic, error = %e, "dropped a sample that does not decode");
-                Ok(())
+        // (topic, result) of each sample filed.
+        let mut filed: Vec<(String, Result<(), InputError>)> = Vec::new();
+        let mut poses = Vec::new();
+        match msg {
+            Incoming::Heartbeat(p, hb) => {
+                let topic = topics.heartbeat().ros();
+                if let Some(Change::Joined(peer)) =
+                    peers.heard_in(mission, &mut tally, &topic, &hb, p)
+                {
+                    tracing::debug!(%peer, "heard");
+                }
             }
-        };
-        if let Err(e) = r {
-            tracing::error!(error = %e, "refused an input");
+            Incoming::Eds(p, m) => {
+                let r = state.on_eds(&m);
+                if r.is_ok() {
+                    poses = vouched.vouch(p);
+                }
+                filed.push((topics.eds().ros(), r));
+            }
+            Incoming::Gains(p, m) => {
+                let r = state.on_gains(m);
+                if r.is_ok() {
+                    poses = vouched.vouch(p);
+                }
+                filed.push((topics.gains().ros(), r));
+            }
+            Incoming::Pose(p, u, m) => match vouched.offer(p, (u, m)) {
+                Offer::Taken(pose) => poses.push(pose),
+                Offer::Waiting { evicted } => {
+                    for _ in 0..evicted {
+                        tally.count(
+                            &topics.pose(u).ros(),
+                            Dropped::Unvouched,
+                            &"no ED layout or gains of this mission came from its participant",
+                        );
+                    }
+                }
+            },
+            Incoming::ReadError(topic, e) => tally.count(&topic, Dropped::Undecodable, &e),
+        }
+        for (u, m) in poses {
+            filed.push((topics.pose(u).ros(), state.on_pose(u, &m)));
+        }
+        for (topic, r) in filed {
+            if let Err(e) = r {
+                tally.count(&topic, e.kind(), &e);
+            }
         }
         while let Some(out) = state.poll() {
             match out {
@@ -278,6 +410,10 @@ pub async fn run(model: Arc<Model>, topics: &Topics, node: &mut Node) -> Result<
             }
         }
     }
+    let _ = hb_pub
+        .async_publish(Peer::Association.heartbeat(mission, seq, true))
+        .await;
+    tally.log_totals("association");
     tracing::info!("association node stopped");
     Ok(())
 }
@@ -296,7 +432,7 @@ mod tests {
             .collect();
         let m = Arc::new(Model::new(Scenario::default().with_overrides(&sets).unwrap()).unwrap());
         let (dt, v) = (m.scenario.dt(), m.n_eds());
-        let mut st = AssociationState::new(Arc::clone(&m));
+        let mut st = AssociationState::new(Arc::clone(&m), MissionId::default());
         let eds = EdPositions {
             positions: m.eds.iter().map(|g| wire::point(g, 0.0)).collect(),
             ..Default::default()
@@ -367,5 +503,44 @@ mod tests {
         }
         let e = st.poll().expect("complete").unwrap_err();
         assert!(e.to_string().contains("gain of UAV 0 to ED 4"), "{e}");
+    }
+
+    #[test]
+    fn one_layout_per_mission_and_no_sample_of_another_mission() {
+        let m = Arc::new(Model::new(Scenario::default()).unwrap());
+        let mut st = AssociationState::new(Arc::clone(&m), MissionId(3));
+        let eds = EdPositions {
+            mission: 3,
+            positions: m.eds.iter().map(|g| wire::point(g, 0.0)).collect(),
+            ..Default::default()
+        };
+        st.on_eds(&eds).unwrap();
+        // The same layout again (a late joiner's transient-local copy) is fine.
+        st.on_eds(&eds).unwrap();
+        let mut fake = eds.clone();
+        fake.positions[12].x += 1.0;
+        assert_eq!(
+            st.on_eds(&fake),
+            Err(InputError::EdLayoutChanged { ed: 12 })
+        );
+        let mut other = eds.clone();
+        other.mission = 4;
+        other.positions[0].x += 5.0;
+        let e = st.on_eds(&other).unwrap_err();
+        assert_eq!(e.kind(), Dropped::OtherMission);
+        assert_eq!(
+            e.to_string(),
+            "ignored a sample of mission 0000000000000004 (this is mission 0000000000000003)"
+        );
+        let g = GainMatrix {
+            mission: 4,
+            n_uavs: m.n_uavs() as u32,
+            n_eds: m.n_eds() as u32,
+            gain_db: Env::new(Arc::clone(&m), 0).gains().db.clone(),
+            ..Default::default()
+        };
+        assert_eq!(st.on_gains(g).unwrap_err().kind(), Dropped::OtherMission);
+        // The layout in use is still the first one.
+        assert_eq!(st.eds.as_ref().unwrap()[12], m.eds[12]);
     }
 }

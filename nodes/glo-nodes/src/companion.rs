@@ -29,6 +29,9 @@ use crate::mavlink_link::{
 
 /// How often a command is sent before the link gives up.
 pub const MAX_TRIES: u32 = 5;
+/// The link counts as lost when the autopilot's HEARTBEAT (1 Hz) stops for this long; the
+/// peer is unlocked and the handshake starts again.
+pub const LINK_LOSS: Duration = Duration::from_secs(3);
 
 /// The companion link's settings.
 #[derive(Debug, Clone)]
@@ -241,6 +244,9 @@ fn worker(
             ),
         ));
     }
+    // Only the vehicle's system may become the udpin peer.
+    ep.expect_system = Some(cfg.system_id);
+    let mut last_vehicle_hb: Option<Instant> = None;
     let mut next_hb = Instant::now();
     let mut next_sp = Instant::now();
     let mut streaming_since: Option<Instant> = None;
@@ -265,6 +271,7 @@ fn worker(
                                 );
                             }
                             vehicle_seen = true;
+                            last_vehicle_hb = Some(Instant::now());
                         }
                         MavMessage::COMMAND_ACK(ack) if step < plan.len() && sent_at.is_some() => {
                             let (name, MavMessage::COMMAND_LONG(c)) = &plan[step] else {
@@ -298,6 +305,18 @@ fn worker(
             }
         }
         let now = Instant::now();
+        if last_vehicle_hb.is_some_and(|t| now.duration_since(t) > LINK_LOSS) {
+            tracing::warn!(
+                system_id = cfg.system_id,
+                "MAVLink link lost: no autopilot HEARTBEAT for {:.0} s; unlocking the peer and \
+                 redoing the handshake",
+                LINK_LOSS.as_secs_f64()
+            );
+            ep.unlock();
+            (vehicle_seen, last_vehicle_hb, streaming_since) = (false, None, None);
+            (step, tries, sent_at, done) = (0, 0, None, false);
+            set_phase(Phase::Streaming);
+        }
         if now >= next_hb {
             if let Err(e) = ep.send(&heartbeat) {
                 tracing::debug!(error = %e, "heartbeat not sent");

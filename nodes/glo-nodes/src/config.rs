@@ -12,6 +12,7 @@
 //! loopback = false             # DDS on the loopback interface only
 //! realtime = false             # sim_node: pace steps at dt instead of lock step
 //! step_timeout_s = 30.0        # sim_node: how long lock step waits for a step's answers
+//! mission_id = "3f9a0c17d2b4e605"  # the mission's key (hex); nodes ignore other missions
 //! [gateway]
 //! policy = "policies/glo_mappo_u2_v50.onnx"   # or heuristic, random
 //! onnx_backend = "auto"        # auto, ort, tract
@@ -191,6 +192,8 @@ pub struct SuiteFile {
     pub loopback: Option<bool>,
     pub realtime: Option<bool>,
     pub step_timeout_s: Option<f64>,
+    /// The mission id (hex), as --mission-id.
+    pub mission_id: Option<String>,
     /// sim_node: play each UAV's autopilot over MAVLink at this URL (port + N for UAV N).
     pub mavlink_vehicle: Option<String>,
     /// MAVLink 2 signing key file of both ends.
@@ -264,6 +267,12 @@ pub struct NodeArgs {
     /// Use the loopback interface only for DDS (what `glo mission` does).
     #[arg(long)]
     pub loopback: bool,
+    /// The mission this node belongs to (1 to 16 hex digits): it takes only samples keyed with
+    /// it, and poses or setpoints from the participants that sent them. `glo mission` picks a
+    /// fresh one per run; nodes started by hand must agree on it. Default: GLO_MISSION_ID,
+    /// else the config file's, else 0.
+    #[arg(long, value_name = "HEX", env = "GLO_MISSION_ID")]
+    pub mission_id: Option<glo_ros::mission::MissionId>,
 }
 
 /// The settings every node resolves from its flags and config file.
@@ -274,6 +283,7 @@ pub struct Resolved {
     pub namespace: String,
     pub domain_id: u16,
     pub loopback: bool,
+    pub mission: glo_ros::mission::MissionId,
 }
 
 impl NodeArgs {
@@ -298,6 +308,13 @@ impl NodeArgs {
                 .unwrap_or_else(|| "/".into()),
             domain_id: crate::dds::domain_id(self.domain_id.or(file.suite.domain_id))?,
             loopback: self.loopback || file.suite.loopback.unwrap_or(false),
+            mission: match (self.mission_id, &file.suite.mission_id) {
+                (Some(m), _) => m,
+                (None, Some(s)) => s
+                    .parse()
+                    .map_err(|e| anyhow::anyhow!("config [suite] mission_id: {e}"))?,
+                (None, None) => glo_ros::mission::MissionId::default(),
+            },
             scenario,
             file,
         })

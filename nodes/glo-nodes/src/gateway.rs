@@ -21,6 +21,8 @@ use glo_msgs::glo_msgs::{AssociatedEds, LoraConfig, UavStatus};
 use rand_chacha::ChaCha8Rng;
 use ros2_client::Node;
 
+use glo_ros::liveness::{self, Peer, Peers};
+use glo_ros::mission::{self, Dropped, MissionId, Offer, Participant, Tally, Vouched};
 use glo_ros::topics::Topics;
 use glo_ros::{dds, wire};
 
@@ -35,7 +37,22 @@ pub enum InputError {
     Status { step: u32, value: f64 },
     #[error("associated EDs of step {step}: {what}")]
     Cell { step: u32, what: String },
+    #[error("ignored a sample of mission {key} (this is mission {mission})")]
+    OtherMission { key: MissionId, mission: MissionId },
 }
+
+impl InputError {
+    /// The column of the drop tally it counts in.
+    pub fn kind(&self) -> Dropped {
+        match self {
+            InputError::OtherMission { .. } => Dropped::OtherMission,
+            _ => Dropped::Refused,
+        }
+    }
+}
+
+/// How many steps behind the newest announced one a gateway still answers a step.
+pub const ANSWER_WINDOW: u32 = 8;
 
 /// What a gateway commands for one step.
 #[derive(Debug, Clone, PartialEq)]
@@ -66,12 +83,18 @@ pub struct Gateway {
     cells: BTreeMap<u32, AssociatedEds>,
     last_acted: Option<u32>,
     last_pos: Vector2<f64>,
+    mission: MissionId,
 }
 
 impl Gateway {
     /// The gateway of UAV `uav` flying `agent`, at the start of the mission (episode 0 of
     /// environment 0: the same observation-noise stream as `glo episode`).
-    pub fn new(model: Arc<Model>, uav: usize, mut agent: Box<dyn AgentPolicy>) -> Self {
+    pub fn new(
+        model: Arc<Model>,
+        uav: usize,
+        mut agent: Box<dyn AgentPolicy>,
+        mission: MissionId,
+    ) -> Self {
         agent.reset(0);
         Gateway {
             noise: rng::stream(
@@ -91,6 +114,7 @@ impl Gateway {
             cells: BTreeMap::new(),
             last_acted: None,
             last_pos: Vector2::zeros(),
+            mission,
         }
     }
 
@@ -113,8 +137,22 @@ impl Gateway {
         Ok(())
     }
 
+    /// Refuses a keyed sample of another mission.
+    fn check_mission<M: mission::Keyed>(&self, m: &M) -> Result<(), InputError> {
+        mission::check(self.mission, m).map_err(|key| InputError::OtherMission {
+            key,
+            mission: self.mission,
+        })
+    }
+
+    /// The mission this gateway flies.
+    pub fn mission(&self) -> MissionId {
+        self.mission
+    }
+
     /// Files the UAV's status (its propulsion power kappa_u[t]).
     pub fn on_status(&mut self, m: &UavStatus) -> Result<(), InputError> {
+        self.check_mission(m)?;
         let p = m.propulsion_power_w;
         if !(p.is_finite() && p >= 0.0) {
             return Err(InputError::Status {
@@ -130,6 +168,7 @@ impl Gateway {
 
     /// Files the UAV's associated EDs.
     pub fn on_cell(&mut self, m: AssociatedEds) -> Result<(), InputError> {
+        self.check_mission(&m)?;
         let step = m.step;
         let bad = |what: String| Err(InputError::Cell { step, what });
         if m.uav as usize != self.uav {
@@ -142,6 +181,13 @@ impl Gateway {
                 m.positions.len(),
                 m.gain_db.len()
             ));
+        }
+        let quota = self.model.scenario.association.quota;
+        if k > quota {
+            return bad(format!("{k} EDs, over the quota Lambda_max = {quota}"));
+        }
+        if m.ed_ids.windows(2).any(|w| w[0] >= w[1]) {
+            return bad("ED ids must be distinct and in increasing order".to_string());
         }
         if let Some(&e) = m.ed_ids.iter().find(|&&e| e as usize >= self.model.n_eds()) {
             return bad(format!(
@@ -164,10 +210,16 @@ impl Gateway {
         Ok(())
     }
 
-    /// The command for the newest step whose inputs are all in and that is not done yet.
+    /// The command for the newest step whose inputs are all in, that is not done yet and is
+    /// within `ANSWER_WINDOW` steps of the newest step the sim announced.
     pub fn poll(&mut self) -> Option<Command> {
+        // Only the steps near the newest one the sim announced (its status) are worth an
+        // answer: a gateway that joins late gets the mission's history first and must not
+        // answer all of it. A few steps of slack keep a replay at speed answering every step.
+        let newest = *self.power.keys().next_back()?;
         let step = *self.poses.keys().rev().find(|s| {
-            self.fresh(**s)
+            **s + ANSWER_WINDOW >= newest
+                && self.fresh(**s)
                 && self.poses[s].iter().all(Option::is_some)
                 && self.power.contains_key(s)
                 && self.cells.contains_key(s)
@@ -252,8 +304,9 @@ impl Gateway {
 }
 
 enum Incoming {
-    Pose(usize, PoseStamped),
-    Status(UavStatus),
+    Heartbeat(Participant, glo_msgs::glo_msgs::Heartbeat),
+    Pose(Participant, usize, PoseStamped),
+    Status(Participant, UavStatus),
     Cell(AssociatedEds),
     ReadError(String, String),
 }
@@ -274,6 +327,7 @@ pub async fn run(
     uav: usize,
     agent: Box<dyn AgentPolicy>,
     link: Option<AutopilotLink>,
+    mission: MissionId,
 ) -> Result<()> {
     let n = model.n_uavs();
     let dt = model.scenario.dt();
@@ -285,33 +339,58 @@ pub async fn run(
     let cell_sub = dds::subscription(node, &topics.associated_eds(uav))?;
     let sp_pub = dds::publisher(node, &topics.setpoint(uav))?;
     let lora_pub = dds::publisher(node, &topics.lora_config(uav))?;
+    let hb_sub = dds::subscription(node, &topics.heartbeat())?;
+    let hb_pub = dds::publisher(node, &topics.heartbeat())?;
     let mut streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
+        Box::pin(hb_sub.async_stream().map(|r| match r {
+            Ok((m, i)) => Incoming::Heartbeat(Participant::of(&i), m),
+            Err(e) => Incoming::ReadError(topics.heartbeat().ros(), format!("{e:?}")),
+        })),
         Box::pin(status_sub.async_stream().map(|r| match r {
-            Ok((m, _)) => Incoming::Status(m),
-            Err(e) => Incoming::ReadError("status".into(), format!("{e:?}")),
+            Ok((m, i)) => Incoming::Status(Participant::of(&i), m),
+            Err(e) => Incoming::ReadError(topics.status(uav).ros(), format!("{e:?}")),
         })),
         Box::pin(cell_sub.async_stream().map(|r| match r {
             Ok((m, _)) => Incoming::Cell(m),
-            Err(e) => Incoming::ReadError("associated_eds".into(), format!("{e:?}")),
+            Err(e) => Incoming::ReadError(topics.associated_eds(uav).ros(), format!("{e:?}")),
         })),
     ];
     for (w, s) in pose_subs.iter().enumerate() {
         streams.push(Box::pin(s.async_stream().map(move |r| match r {
-            Ok((m, _)) => Incoming::Pose(w, m),
-            Err(e) => Incoming::ReadError(format!("uav{w}/pose"), format!("{e:?}")),
+            Ok((m, i)) => Incoming::Pose(Participant::of(&i), w, m),
+            Err(e) => Incoming::ReadError(topics.pose(w).ros(), format!("{e:?}")),
         })));
     }
     let mut incoming = futures::stream::select_all(streams);
-    let mut gw = Gateway::new(Arc::clone(&model), uav, agent);
+    let mut gw = Gateway::new(Arc::clone(&model), uav, agent, mission);
+    // Poses are taken from the participant that sent this UAV's status of this mission.
+    let mut vouched: Vouched<(usize, PoseStamped)> = Vouched::default();
+    let mut tally = Tally::default();
+    let me = Peer::Gateway(uav as u32);
+    let mut peers = Peers::default();
+    let mut beat = tokio::time::interval(liveness::PERIOD);
+    let mut seq = 0u64;
     let shutdown = dds::shutdown_signal();
     tokio::pin!(shutdown);
-    tracing::info!(uav, policy = gw.policy_name(), "gateway up");
+    tracing::info!(uav, policy = gw.policy_name(), mission = %mission, "gateway up");
     // The autopilot link is checked at least every 100 ms, also while no sample arrives.
     let mut tick = tokio::time::interval(std::time::Duration::from_millis(100));
     loop {
         let msg = tokio::select! {
             m = incoming.next() => Some(m.ok_or_else(|| anyhow!("subscriptions closed"))?),
             _ = tick.tick() => None,
+            _ = beat.tick() => {
+                hb_pub
+                    .async_publish(me.heartbeat(mission, seq, false))
+                    .await
+                    .map_err(|e| anyhow!("publishing the heartbeat: {e:?}"))?;
+                seq += 1;
+                let now = std::time::Instant::now();
+                if let Some(lost) = crate::associator::sim_lost(peers.expire(now, liveness::LEASE)) {
+                    anyhow::bail!("gateway {uav}: {lost}");
+                }
+                None
+            }
             _ = &mut shutdown => break,
         };
         if let Some(l) = &link {
@@ -322,27 +401,50 @@ pub async fn run(
         let Some(msg) = msg else {
             continue;
         };
-        let r = match msg {
-            Incoming::Pose(w, mut m) => {
-                if let Some(p) = link
-                    .as_ref()
-                    .filter(|l| l.pose_from_autopilot && w == uav)
-                    .and_then(|l| l.companion.position())
-                {
-                    m.pose.position.x = p[0];
-                    m.pose.position.y = p[1];
+        let mut filed: Vec<(String, Result<(), InputError>)> = Vec::new();
+        let mut poses = Vec::new();
+        match msg {
+            Incoming::Heartbeat(p, hb) => {
+                let topic = topics.heartbeat().ros();
+                peers.heard_in(mission, &mut tally, &topic, &hb, p);
+            }
+            Incoming::Pose(p, w, m) => match vouched.offer(p, (w, m)) {
+                Offer::Taken(pose) => poses.push(pose),
+                Offer::Waiting { evicted } => {
+                    for _ in 0..evicted {
+                        tally.count(
+                            &topics.pose(w).ros(),
+                            Dropped::Unvouched,
+                            &"no status of this mission came from its participant",
+                        );
+                    }
                 }
-                gw.on_pose(w, &m)
+            },
+            Incoming::Status(p, m) => {
+                let r = gw.on_status(&m);
+                if r.is_ok() {
+                    poses = vouched.vouch(p);
+                }
+                filed.push((topics.status(uav).ros(), r));
             }
-            Incoming::Status(m) => gw.on_status(&m),
-            Incoming::Cell(m) => gw.on_cell(m),
-            Incoming::ReadError(topic, e) => {
-                tracing::warn!(topic, error = %e, "dropped a sample that does not decode");
-                Ok(())
+            Incoming::Cell(m) => filed.push((topics.associated_eds(uav).ros(), gw.on_cell(m))),
+            Incoming::ReadError(topic, e) => tally.count(&topic, Dropped::Undecodable, &e),
+        }
+        for (w, mut m) in poses {
+            if let Some(p) = link
+                .as_ref()
+                .filter(|l| l.pose_from_autopilot && w == uav)
+                .and_then(|l| l.companion.position())
+            {
+                m.pose.position.x = p[0];
+                m.pose.position.y = p[1];
             }
-        };
-        if let Err(e) = r {
-            tracing::error!(uav, error = %e, "refused an input");
+            filed.push((topics.pose(w).ros(), gw.on_pose(w, &m)));
+        }
+        for (topic, r) in filed {
+            if let Err(e) = r {
+                tally.count(&topic, e.kind(), &e);
+            }
         }
         while let Some(c) = gw.poll() {
             let t = c.step as usize;
@@ -359,6 +461,7 @@ pub async fn run(
             lora_pub
                 .async_publish(LoraConfig {
                     header: wire::header(t, dt, ""),
+                    mission: mission.0,
                     step: c.step,
                     spreading_factor: c.spreading_factor,
                     tx_power_dbm: c.tx_power_dbm,
@@ -388,6 +491,8 @@ pub async fn run(
             "autopilot link closed"
         );
     }
+    let _ = hb_pub.async_publish(me.heartbeat(mission, seq, true)).await;
+    tally.log_totals("gateway");
     tracing::info!(uav, "gateway stopped");
     Ok(())
 }
@@ -452,7 +557,7 @@ mod tests {
         let mut env = Env::new(Arc::clone(&m), 0);
         let u = 1;
         let agent = builtin_agent(BuiltinPolicy::Heuristic, &m, 0, u);
-        let mut gw = Gateway::new(Arc::clone(&m), u, agent);
+        let mut gw = Gateway::new(Arc::clone(&m), u, agent, MissionId::default());
         let mut reference = builtin_agent(BuiltinPolicy::Heuristic, &m, 0, u);
         reference.reset(0);
         for _ in 0..30 {
@@ -484,7 +589,7 @@ mod tests {
     fn bad_inputs_are_refused_by_name_and_stale_ones_ignored() {
         let m = model(&["uav.count=2", "ed.count=5"]);
         let agent = builtin_agent(BuiltinPolicy::Heuristic, &m, 0, 0);
-        let mut gw = Gateway::new(Arc::clone(&m), 0, agent);
+        let mut gw = Gateway::new(Arc::clone(&m), 0, agent, MissionId::default());
         let cell = |f: &dyn Fn(&mut AssociatedEds)| {
             let mut c = AssociatedEds {
                 step: 0,
@@ -511,6 +616,35 @@ mod tests {
         );
         let e = gw.on_cell(cell(&|c| c.gain_db[0] = f64::NAN)).unwrap_err();
         assert!(e.to_string().contains("not finite"), "{e}");
+        let e = gw
+            .on_cell(cell(&|c| {
+                c.ed_ids = (0..17).collect();
+                c.positions = vec![Point::default(); 17];
+                c.gain_db = vec![-90.0; 17];
+            }))
+            .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("17 EDs, over the quota Lambda_max = 16"),
+            "{e}"
+        );
+        let e = gw
+            .on_cell(cell(&|c| {
+                c.ed_ids = vec![1, 1];
+                c.positions = vec![Point::default(); 2];
+                c.gain_db = vec![-90.0; 2];
+            }))
+            .unwrap_err();
+        assert!(e.to_string().contains("distinct and in increasing"), "{e}");
+        let e = gw.on_cell(cell(&|c| c.mission = 8)).unwrap_err();
+        assert_eq!(e.kind(), Dropped::OtherMission);
+        let e = gw
+            .on_status(&UavStatus {
+                mission: 8,
+                ..Default::default()
+            })
+            .unwrap_err();
+        assert_eq!(e.kind(), Dropped::OtherMission);
         let mut p = wire::pose_stamped(&Vector2::new(1.0, 2.0), 150.0, 0.0, 0, 0.5);
         p.header.frame_id = "odom".into();
         assert_eq!(

@@ -106,6 +106,9 @@ pub struct LinkCounters {
     pub unsigned: u64,
     pub bad_signature: u64,
     pub undecodable: u64,
+    /// udpin: datagrams from a sender other than the locked peer (or, before the lock, good
+    /// MAVLink from another system than the expected one), ignored.
+    pub foreign: u64,
 }
 
 impl LinkCounters {
@@ -259,11 +262,15 @@ enum Frame {
 }
 
 /// A MAVLink transport, as the mavlink crate's URLs name them: `udpin:HOST:PORT` (listen;
-/// replies go to the last sender), `udpout:HOST:PORT`, `tcpout:HOST:PORT`.
+/// the peer is locked to the first sender of valid MAVLink from the expected system, see
+/// [`Endpoint::poll`]), `udpout:HOST:PORT`, `tcpout:HOST:PORT`.
 pub enum Transport {
     UdpIn {
         sock: UdpSocket,
+        /// The locked peer: replies go there, datagrams from anyone else are ignored.
         peer: Option<SocketAddr>,
+        /// The sender of the datagram `recv` read last.
+        last_from: Option<SocketAddr>,
     },
     UdpOut {
         sock: UdpSocket,
@@ -290,7 +297,11 @@ impl Transport {
                 let sock = UdpSocket::bind(resolve()?)
                     .with_context(|| format!("binding the MAVLink socket {addr}"))?;
                 sock.set_read_timeout(Some(poll))?;
-                Transport::UdpIn { sock, peer: None }
+                Transport::UdpIn {
+                    sock,
+                    peer: None,
+                    last_from: None,
+                }
             }
             "udpout" => {
                 let sock = UdpSocket::bind("0.0.0.0:0")?;
@@ -321,8 +332,10 @@ impl Transport {
     /// Reads what arrived (empty after the poll timeout).
     pub fn recv(&mut self, buf: &mut [u8]) -> io::Result<usize> {
         let r = match self {
-            Transport::UdpIn { sock, peer } => sock.recv_from(buf).map(|(n, from)| {
-                *peer = Some(from);
+            Transport::UdpIn {
+                sock, last_from, ..
+            } => sock.recv_from(buf).map(|(n, from)| {
+                *last_from = Some(from);
                 n
             }),
             Transport::UdpOut { sock } => sock.recv(buf),
@@ -352,7 +365,7 @@ impl Transport {
     /// Sends one frame (dropped while a udpin transport has heard no peer yet).
     pub fn send(&mut self, frame: &[u8]) -> io::Result<()> {
         match self {
-            Transport::UdpIn { sock, peer } => match peer {
+            Transport::UdpIn { sock, peer, .. } => match peer {
                 Some(p) => sock.send_to(frame, *p).map(|_| ()),
                 None => Ok(()),
             },
@@ -367,6 +380,8 @@ impl Transport {
 
 /// One end of a link: a transport, a frame scanner, our ids and the signing state.
 pub struct Endpoint {
+    /// udpin: the system whose first valid message locks the peer (`None`: any system).
+    pub expect_system: Option<u8>,
     pub transport: Transport,
     pub scanner: FrameScanner,
     signing: Option<SigningData>,
@@ -397,6 +412,7 @@ impl Endpoint {
         let signing =
             |k: [u8; 32]| SigningData::from_config(SigningConfig::new(k, link_id, true, false));
         Ok(Endpoint {
+            expect_system: None,
             scanner: FrameScanner::new(transport.datagrams(), key.map(signing)),
             transport,
             signing: key.map(signing),
@@ -426,7 +442,31 @@ impl Endpoint {
             .with_context(|| format!("{}: sending {}", self.name, msg.message_name()))
     }
 
+    /// The udpin peer, once locked.
+    pub fn peer(&self) -> Option<SocketAddr> {
+        match &self.transport {
+            Transport::UdpIn { peer, .. } => *peer,
+            _ => None,
+        }
+    }
+
+    /// Forgets the udpin peer (after a link loss): the next sender of valid MAVLink from the
+    /// expected system becomes the peer.
+    pub fn unlock(&mut self) {
+        if let Transport::UdpIn { peer, .. } = &mut self.transport {
+            if let Some(p) = peer.take() {
+                tracing::warn!(link = %self.name, peer = %p, "MAVLink peer unlocked");
+            }
+        }
+    }
+
     /// Reads what arrived within the poll time; logs refused input at most once a second.
+    ///
+    /// udpin: the first sender of a valid message from the expected system (`expect_system`,
+    /// any system if `None`) becomes the peer; from then on datagrams from anyone else are
+    /// ignored and counted as `foreign`, and before that only the expected system's messages
+    /// are taken (a stray sender cannot become the peer with garbage or another system's
+    /// traffic).
     pub fn poll(&mut self) -> Result<Vec<(MavHeader, MavMessage)>> {
         let n = self
             .transport
@@ -434,13 +474,48 @@ impl Endpoint {
             .with_context(|| format!("{}: reading", self.name))?;
         let out = if n > 0 {
             let bytes = self.buf[..n].to_vec();
-            self.scanner.push(&bytes)
+            match &mut self.transport {
+                Transport::UdpIn {
+                    peer, last_from, ..
+                } => {
+                    let from = *last_from;
+                    if peer.is_some() && *peer != from {
+                        self.scanner.counters.foreign += 1;
+                        Vec::new()
+                    } else {
+                        let msgs = self.scanner.push(&bytes);
+                        let expected = |h: &MavHeader| {
+                            self.expect_system
+                                .is_none_or(|s| h.system_id == u32::from(s))
+                        };
+                        if peer.is_none() {
+                            let (ours, theirs): (Vec<_>, Vec<_>) =
+                                msgs.into_iter().partition(|(h, _)| expected(h));
+                            self.scanner.counters.foreign += theirs.len() as u64;
+                            if !ours.is_empty() {
+                                *peer = from;
+                                tracing::info!(
+                                    link = %self.name,
+                                    peer = ?from,
+                                    system_id = ours[0].0.system_id,
+                                    "MAVLink peer locked"
+                                );
+                            }
+                            ours
+                        } else {
+                            msgs
+                        }
+                    }
+                }
+                _ => self.scanner.push(&bytes),
+            }
         } else {
             Vec::new()
         };
         let c = self.scanner.counters;
         if (c.refused() != self.reported.refused()
-            || c.garbage_bytes != self.reported.garbage_bytes)
+            || c.garbage_bytes != self.reported.garbage_bytes
+            || c.foreign != self.reported.foreign)
             && self.last_report.elapsed() >= Duration::from_secs(1)
         {
             tracing::warn!(
@@ -452,6 +527,7 @@ impl Endpoint {
                 unsigned = c.unsigned,
                 bad_signature = c.bad_signature,
                 undecodable = c.undecodable,
+                foreign = c.foreign,
                 "MAVLink input refused (totals so far)"
             );
             self.reported = c;
@@ -473,6 +549,7 @@ impl Endpoint {
             unsigned = c.unsigned,
             bad_signature = c.bad_signature,
             undecodable = c.undecodable,
+            foreign = c.foreign,
             "MAVLink link totals"
         );
     }
@@ -559,6 +636,83 @@ mod tests {
         };
         mavlink::write_v2_msg_signed(&mut v, h, msg, sd.as_ref()).unwrap();
         v
+    }
+
+    #[test]
+    fn a_udpin_link_locks_its_peer_to_the_first_sender_of_the_expected_system() {
+        let mut ep = Endpoint::open("test", "udpin:127.0.0.1:0", 7, 191, None, 0).unwrap();
+        ep.expect_system = Some(1);
+        let Transport::UdpIn { sock, .. } = &ep.transport else {
+            unreachable!("udpin")
+        };
+        let port = sock.local_addr().unwrap().port();
+        let to = format!("127.0.0.1:{port}");
+        let sender = || UdpSocket::bind("127.0.0.1:0").unwrap();
+        let (noise, other_system, vehicle, spoof) = (sender(), sender(), sender(), sender());
+        let hb = MavMessage::HEARTBEAT(mavlink::dialects::common::HEARTBEAT_DATA::default());
+        let from_system = |s: u32| {
+            let mut v = Vec::new();
+            let h = MavHeader {
+                system_id: s,
+                component_id: 1,
+                sequence: 0,
+            };
+            mavlink::write_v2_msg(&mut v, h, &hb).unwrap();
+            v
+        };
+        // Reads until 25 polls in a row (50 ms) find nothing.
+        let drain = |ep: &mut Endpoint| {
+            let (mut got, mut idle) = (Vec::new(), 0);
+            while idle < 25 {
+                let before = ep.scanner.counters;
+                let msgs = ep.poll().unwrap();
+                let quiet = msgs.is_empty() && ep.scanner.counters == before;
+                idle = if quiet { idle + 1 } else { 0 };
+                got.extend(msgs);
+            }
+            got
+        };
+        // 100 random datagrams and valid MAVLink of system 9: no peer, nothing taken.
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        for _ in 0..100 {
+            let bytes: Vec<u8> = (0..40)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    x as u8
+                })
+                .collect();
+            noise.send_to(&bytes, &to).unwrap();
+        }
+        other_system.send_to(&from_system(9), &to).unwrap();
+        assert!(drain(&mut ep).is_empty());
+        assert_eq!(ep.peer(), None);
+        assert_eq!(ep.scanner.counters.foreign, 1);
+        assert!(ep.scanner.counters.garbage_bytes > 0);
+        // The vehicle (system 1) speaks: it is the peer, and replies go to it.
+        vehicle.send_to(&from_system(1), &to).unwrap();
+        let got = drain(&mut ep);
+        assert_eq!(got.len(), 1);
+        assert_eq!(ep.peer(), Some(vehicle.local_addr().unwrap()));
+        // Another sender of system 1's messages is ignored from now on.
+        spoof.send_to(&from_system(1), &to).unwrap();
+        assert!(drain(&mut ep).is_empty());
+        assert_eq!(ep.scanner.counters.foreign, 2);
+        ep.send(&hb).unwrap();
+        vehicle
+            .set_read_timeout(Some(Duration::from_secs(2)))
+            .unwrap();
+        let mut buf = [0u8; 300];
+        assert!(
+            vehicle.recv(&mut buf).unwrap() > 0,
+            "the reply goes to the peer"
+        );
+        // After a link loss the next valid sender becomes the peer.
+        ep.unlock();
+        spoof.send_to(&from_system(1), &to).unwrap();
+        assert_eq!(drain(&mut ep).len(), 1);
+        assert_eq!(ep.peer(), Some(spoof.local_addr().unwrap()));
     }
 
     #[test]

@@ -30,6 +30,8 @@ use glo_msgs::glo_msgs::{
     Association, EdPositions, GainMatrix, LoraConfig, StepMetrics, UavStatus,
 };
 use glo_msgs::rosgraph_msgs::Clock;
+use glo_ros::liveness::{self, Change, Peer, Peers};
+use glo_ros::mission::{Dropped, MissionId, Offer, Participant, Tally, Vouched};
 use glo_ros::topics::Topics;
 use glo_ros::{dds, wire};
 use ros2_client::{Node, Publisher};
@@ -49,6 +51,8 @@ pub struct SimOptions {
     /// Play each UAV's autopilot over MAVLink: UAV N's vehicle link URL and the signing key.
     /// The setpoints then come over MAVLink instead of /uavN/setpoint.
     pub vehicles: Option<(Vec<String>, Option<[u8; 32]>)>,
+    /// The mission: the key of every keyed sample it takes and publishes.
+    pub mission: MissionId,
 }
 
 impl Default for SimOptions {
@@ -59,6 +63,7 @@ impl Default for SimOptions {
             linger: Duration::from_millis(500),
             latency_out: None,
             vehicles: None,
+            mission: MissionId::default(),
         }
     }
 }
@@ -71,6 +76,13 @@ pub struct MissionReport {
     pub uavs: usize,
     pub eds: usize,
     pub seed: u64,
+    /// The mission id (16 hex digits).
+    pub mission: String,
+    /// Samples the sim did not take, per topic and why (other mission, unvouched, refused,
+    /// stale, undecodable); empty when every sample was good.
+    pub dropped: Tally,
+    /// Which gateways flew which steps: steps flown with each gateway up, losses and rejoins.
+    pub gateways: GatewayLog,
 }
 
 /// The per-step latency of the suite, microseconds: from just before the sim publishes the gains
@@ -98,18 +110,15 @@ pub enum Input {
 /// Why an answer was refused; the sim logs it, counts it, and keeps waiting for a good one.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InputError {
+    #[error("ignored a sample of mission {key} (this is mission {mission})")]
+    OtherMission { key: MissionId, mission: MissionId },
     #[error(
-        "refused an association: it must give each of the {eds} EDs a UAV in -1..{uavs} \
-         (step {step}: {len} entries{})",
-        bad_ed.map(|e| format!(", ED {e} out of range")).unwrap_or_default()
+        "refused an answer stamped for step {step}: the mission is at step {t} (lock step takes \
+         step t only, real time t - 1 and t)"
     )]
-    Association {
-        step: u32,
-        len: usize,
-        eds: usize,
-        uavs: usize,
-        bad_ed: Option<usize>,
-    },
+    StepWindow { step: u32, t: u32 },
+    #[error("refused the association of step {step}: {what} (Algorithm 1's constraints)")]
+    Association { step: u32, what: String },
     #[error(
         "refused a setpoint whose stamp is no step's sim time (t dt): UAV {uav}, stamp {} s + {} ns",
         stamp.sec,
@@ -127,6 +136,17 @@ pub enum InputError {
         y: f64,
     },
     #[error(
+        "refused a setpoint out of reach: UAV {uav} at step {step} asked for ({x}, {y}), outside \
+         the area grown by one move of S_max dt = {reach_m} m"
+    )]
+    SetpointArea {
+        uav: usize,
+        step: u32,
+        x: f64,
+        y: f64,
+        reach_m: f64,
+    },
+    #[error(
         "refused a LoRa configuration outside the scenario's tables: UAV {uav}, SF {sf}, TP \
          {tp_dbm} dBm (SFs {sf_table:?}, TPs {tp_table:?} dBm)"
     )]
@@ -139,6 +159,16 @@ pub enum InputError {
     },
     #[error("refused an answer for UAV {uav}: the scenario has {uavs} UAVs")]
     Uav { uav: usize, uavs: usize },
+}
+
+impl InputError {
+    /// The column of the drop tally it counts in.
+    pub fn kind(&self) -> Dropped {
+        match self {
+            InputError::OtherMission { .. } => Dropped::OtherMission,
+            _ => Dropped::Refused,
+        }
+    }
 }
 
 /// Why a step could not be taken.
@@ -163,8 +193,11 @@ pub enum StepError {
 pub enum Filed {
     /// Filed for the current step (any step in real time).
     Taken,
-    /// An answer for another step, ignored (lock step).
+    /// An answer for an earlier step, ignored (counted as stale).
     OtherStep(u32),
+    /// A setpoint from a participant that has not vouched for it with a LoRa configuration of
+    /// this mission yet: it waits.
+    Waiting,
 }
 
 /// The answers of one step (lock step) or the latest answers (real time): A[t], and each UAV's
@@ -195,18 +228,26 @@ impl StepInputs {
 
     /// Whether every answer is in.
     pub fn complete(&self) -> bool {
-        self.association.is_some()
-            && self.setpoints.iter().all(Option::is_some)
-            && self.lora.iter().all(Option::is_some)
+        self.complete_for(&vec![true; self.setpoints.len()])
     }
 
-    /// The topics whose answer is still missing, for the timeout message.
-    pub fn missing(&self, topics: &Topics) -> Vec<String> {
+    /// Whether the association and the answers of every UAV whose gateway is up are in.
+    pub fn complete_for(&self, up: &[bool]) -> bool {
+        self.association.is_some()
+            && (0..self.setpoints.len()).all(|u| {
+                !up.get(u).copied().unwrap_or(true)
+                    || (self.setpoints[u].is_some() && self.lora[u].is_some())
+            })
+    }
+
+    /// The topics whose answer is still missing (of the gateways that are up), for the timeout
+    /// message.
+    pub fn missing(&self, topics: &Topics, up: &[bool]) -> Vec<String> {
         let mut m = Vec::new();
         if self.association.is_none() {
             m.push(topics.association().ros());
         }
-        for u in 0..self.setpoints.len() {
+        for u in (0..self.setpoints.len()).filter(|&u| up.get(u).copied().unwrap_or(true)) {
             if self.setpoints[u].is_none() {
                 m.push(topics.setpoint(u).ros());
             }
@@ -216,6 +257,25 @@ impl StepInputs {
         }
         m
     }
+}
+
+/// What happened to a gateway, at which step.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct GatewayEvent {
+    /// The step during which it happened: a loss takes effect at once; a rejoin is the first
+    /// step flown with the gateway up again (after it answered a current step).
+    pub step: usize,
+    pub uav: usize,
+    /// `lost` (no heartbeat for the lease), `left` (it stopped in order) or `rejoined`.
+    pub event: &'static str,
+}
+
+/// Which gateways flew the mission: per UAV the steps flown with its gateway up, and every
+/// loss and rejoin (the summary's `gateways`).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct GatewayLog {
+    pub up_steps: Vec<usize>,
+    pub events: Vec<GatewayEvent>,
 }
 
 /// The messages of one step's state: the sim time, each UAV's pose and status, and G[t] (none
@@ -237,12 +297,31 @@ pub struct SimCore {
     /// The LoRa configuration a UAV keeps until its gateway commands one (real time).
     lora_now: Vec<(usize, usize)>,
     inputs: StepInputs,
-    rejected: u64,
+    mission: MissionId,
+    /// Per UAV: the participants that sent its LoRa configuration, and setpoints waiting.
+    vouched: Vec<Vouched<PoseStamped>>,
+    tally: Tally,
+    topics: Topics,
+    /// Real time: the step of the answer in each slot (association, then per UAV setpoint and
+    /// LoRa configuration), so that a late answer does not replace a newer one.
+    filed_steps: Vec<Option<u32>>,
+    /// Per UAV: whether its gateway is up now; a gateway never heard counts as up.
+    up: Vec<bool>,
+    /// The gateways that were up when the current step's state went out (the association
+    /// node assigned over them).
+    published_up: Vec<bool>,
+    /// Gateways heard again after a loss; each is up again from the step after it answered a
+    /// current step (so that a restarted gateway has caught up with the mission's history
+    /// before the mission waits for it).
+    rejoining: Vec<bool>,
+    rejoin_ready: Vec<bool>,
+    gateways: GatewayLog,
 }
 
 impl SimCore {
-    /// The mission's start: the UAVs at their starts, heading for the CS.
-    pub fn new(model: Arc<Model>) -> SimCore {
+    /// Mission `mission`'s start: the UAVs at their starts, heading for the CS; `topics` name
+    /// the drop tally's rows.
+    pub fn new(model: Arc<Model>, mission: MissionId, topics: &Topics) -> SimCore {
         let n = model.n_uavs();
         let mut env = Env::new(Arc::clone(&model), 0);
         env.reset_to(0);
@@ -255,7 +334,19 @@ impl SimCore {
         SimCore {
             lora_now: vec![(model.fixed_sf_idx, model.fixed_tp_idx); n],
             inputs: StepInputs::new(n),
-            rejected: 0,
+            mission,
+            vouched: (0..n).map(|_| Vouched::default()).collect(),
+            tally: Tally::default(),
+            topics: topics.clone(),
+            filed_steps: vec![None; 1 + 2 * n],
+            up: vec![true; n],
+            published_up: vec![true; n],
+            rejoining: vec![false; n],
+            rejoin_ready: vec![false; n],
+            gateways: GatewayLog {
+                up_steps: vec![0; n],
+                events: Vec::new(),
+            },
             yaw,
             env,
             model,
@@ -280,16 +371,118 @@ impl SimCore {
     /// Forgets the answers (lock step does at the start of every step).
     pub fn clear_inputs(&mut self) {
         self.inputs.clear();
+        self.filed_steps.iter_mut().for_each(|s| *s = None);
     }
 
-    /// How many answers were refused.
+    /// Whether an answer of `step` may fill slot `slot` (no newer answer is in it); marks it.
+    fn newest(&mut self, slot: usize, step: u32) -> bool {
+        match self.filed_steps[slot] {
+            Some(s) if s > step => false,
+            _ => {
+                self.filed_steps[slot] = Some(step);
+                true
+            }
+        }
+    }
+
+    /// How many answers were refused (failed validation or did not decode).
     pub fn rejected(&self) -> u64 {
-        self.rejected
+        self.tally.total(Dropped::Refused) + self.tally.total(Dropped::Undecodable)
     }
 
-    /// Counts one more refused answer (a sample that did not even decode).
-    pub fn count_rejected(&mut self) {
-        self.rejected += 1;
+    /// The samples not taken so far, per topic and why.
+    pub fn tally(&self) -> &Tally {
+        &self.tally
+    }
+
+    /// Mutable access to the tally (for samples the core does not see, e.g. heartbeats).
+    pub fn tally_mut(&mut self) -> &mut Tally {
+        &mut self.tally
+    }
+
+    /// Gateway `u` is gone (`lost` or `left`): from now on the step does not wait for it, its
+    /// EDs are served by no one until the association node re-associates them at the next
+    /// step, and its UAV hovers.
+    pub fn gateway_down(&mut self, u: usize, event: &'static str) {
+        if u >= self.up.len() {
+            return;
+        }
+        // One that was rejoining and fell silent again simply stays down.
+        self.rejoining[u] = false;
+        self.rejoin_ready[u] = false;
+        if self.up[u] {
+            self.up[u] = false;
+            self.gateways.events.push(GatewayEvent {
+                step: self.t(),
+                uav: u,
+                event,
+            });
+        }
+    }
+
+    /// Gateway `u` is heard (again): if it was down, it rejoins once it answers a current
+    /// step.
+    pub fn gateway_heard(&mut self, u: usize) {
+        if u < self.up.len() && !self.up[u] {
+            self.rejoining[u] = true;
+        }
+    }
+
+    /// A LoRa configuration of UAV `u` for step `step` came in: a rejoining gateway that
+    /// answers the current or the last step has caught up.
+    fn answered(&mut self, u: usize, step: u32) {
+        if self.rejoining.get(u).copied().unwrap_or(false) && step as usize + 1 >= self.t() {
+            self.rejoin_ready[u] = true;
+        }
+    }
+
+    /// Per UAV: whether its gateway is up now.
+    pub fn gateways_up(&self) -> &[bool] {
+        &self.up
+    }
+
+    /// The gateways' log so far.
+    pub fn gateway_log(&self) -> &GatewayLog {
+        &self.gateways
+    }
+
+    /// Whether the association and the answers of every gateway that is up are in.
+    pub fn step_complete(&self) -> bool {
+        self.inputs.complete_for(&self.up)
+    }
+
+    /// The topics still missing for the step (of the gateways that are up).
+    pub fn missing(&self) -> Vec<String> {
+        self.inputs.missing(&self.topics, &self.up)
+    }
+
+    /// Counts a sample of `topic` that did not decode.
+    pub fn count_undecodable(&mut self, topic: &str, why: &str) {
+        self.tally.count(topic, Dropped::Undecodable, &why);
+    }
+
+    /// Counts the setpoints still waiting for a voucher as unvouched (at the mission's end).
+    pub fn count_still_waiting(&mut self) {
+        for u in 0..self.vouched.len() {
+            let name = self.topics.setpoint(u).ros();
+            for _ in 0..self.vouched[u].waiting() {
+                self.tally.count(
+                    &name,
+                    Dropped::Unvouched,
+                    &"no LoRa configuration of this mission came from its participant",
+                );
+            }
+            self.vouched[u] = Vouched::default();
+        }
+    }
+
+    /// The tally row of an input.
+    fn topic_of(&self, input: &Input) -> String {
+        match input {
+            Input::Association(_) => self.topics.association().ros(),
+            Input::Setpoint(u, _) => self.topics.setpoint(*u).ros(),
+            Input::Lora(u, _) => self.topics.lora_config(*u).ros(),
+        }
     }
 
     /// The ED layout, sent once (stamped at step 0).
@@ -297,12 +490,26 @@ impl SimCore {
         let dt = self.model.scenario.dt();
         EdPositions {
             header: wire::header(0, dt, wire::MAP_FRAME),
+            mission: self.mission.0,
             positions: self.model.eds.iter().map(|g| wire::point(g, 0.0)).collect(),
         }
     }
 
-    /// The messages of the current step's state.
-    pub fn state(&self) -> StateMsgs {
+    /// The messages of the current step's state; the gateways heard again since the last step
+    /// are up from this one, and the gains say which are up.
+    pub fn state(&mut self) -> StateMsgs {
+        for u in 0..self.up.len() {
+            if self.rejoining[u] && self.rejoin_ready[u] {
+                (self.rejoining[u], self.rejoin_ready[u]) = (false, false);
+                self.up[u] = true;
+                self.gateways.events.push(GatewayEvent {
+                    step: self.t(),
+                    uav: u,
+                    event: "rejoined",
+                });
+            }
+        }
+        self.published_up = self.up.clone();
         let (model, env) = (&self.model, &self.env);
         let t = env.t();
         let sc = &model.scenario;
@@ -325,6 +532,7 @@ impl SimCore {
                 .enumerate()
                 .map(|(u, p)| UavStatus {
                     header: wire::header(t, dt, ""),
+                    mission: self.mission.0,
                     step: t as u32,
                     propulsion_power_w: env.propulsion_power()[u],
                     speed_mps: if moved { last.speed_mps[u] } else { 0.0 },
@@ -337,31 +545,129 @@ impl SimCore {
                 let g = env.gains();
                 GainMatrix {
                     header: wire::header(t, dt, ""),
+                    mission: self.mission.0,
                     step: t as u32,
                     n_uavs: g.n_uavs as u32,
                     n_eds: g.n_eds as u32,
                     gain_db: g.db.clone(),
+                    gateway_up: self.published_up.clone(),
                 }
             }),
         }
     }
 
-    /// Checks an answer against the scenario and files it for the current step (any step in
-    /// real time); a refused one is counted and returned as the error.
-    pub fn file(&mut self, input: Input, realtime: bool) -> Result<Filed, InputError> {
-        let r = self.check_and_file(input, realtime);
-        if r.is_err() {
-            self.rejected += 1;
+    /// Checks an answer from `from` (a DDS participant; `None` for this process's own MAVLink
+    /// vehicle links) against the mission and the scenario and files it for the current step
+    /// (lock step: step t; real time: t - 1 or t). Another mission's sample, a refused one, a
+    /// stale one and a setpoint whose participant never vouched are counted in the tally; the
+    /// error says why.
+    pub fn file(
+        &mut self,
+        from: Option<Participant>,
+        input: Input,
+        realtime: bool,
+    ) -> Result<Filed, InputError> {
+        let topic = self.topic_of(&input);
+        let lora_step = match &input {
+            Input::Lora(u, c) => Some((*u, c.step)),
+            _ => None,
+        };
+        let r = self.vouch_and_file(from, input, realtime);
+        if let (Some((u, step)), Ok(Filed::Taken | Filed::OtherStep(_))) = (lora_step, &r) {
+            self.answered(u, step);
+        }
+        match &r {
+            Err(e) => self.tally.count(&topic, e.kind(), e),
+            // A MAVLink setpoint stream repeats the latest setpoint until a new one comes (the
+            // offboard keep-alive): an older step's repeat is not a dropped answer.
+            Ok(Filed::OtherStep(_)) if from.is_none() => {}
+            Ok(Filed::OtherStep(step)) => self.tally.count(
+                &topic,
+                Dropped::Stale,
+                &format_args!("an answer for step {step}, the mission is at {}", self.t()),
+            ),
+            Ok(_) => {}
         }
         r
     }
 
+    fn vouch_and_file(
+        &mut self,
+        from: Option<Participant>,
+        input: Input,
+        realtime: bool,
+    ) -> Result<Filed, InputError> {
+        let key = |k: u64| {
+            if k == self.mission.0 {
+                Ok(())
+            } else {
+                Err(InputError::OtherMission {
+                    key: MissionId(k),
+                    mission: self.mission,
+                })
+            }
+        };
+        match (&input, from) {
+            (Input::Association(a), _) => key(a.mission)?,
+            (Input::Lora(u, c), from) => {
+                key(c.mission)?;
+                if let (Some(p), Some(v)) = (from, self.vouched.get_mut(*u)) {
+                    let u = *u;
+                    for sp in v.vouch(p) {
+                        // Setpoints that waited for this voucher: filed as if they came now.
+                        let r = self.check_and_file(Input::Setpoint(u, sp), realtime);
+                        let name = self.topics.setpoint(u).ros();
+                        match r {
+                            Err(e) => self.tally.count(&name, e.kind(), &e),
+                            Ok(Filed::OtherStep(s)) => self.tally.count(
+                                &name,
+                                Dropped::Stale,
+                                &format_args!("a setpoint for step {s}"),
+                            ),
+                            Ok(_) => {}
+                        }
+                    }
+                }
+            }
+            (Input::Setpoint(u, _), Some(p)) if *u < self.vouched.len() => {
+                let u = *u;
+                let Input::Setpoint(_, sp) = input else {
+                    unreachable!("matched above")
+                };
+                return match self.vouched[u].offer(p, sp) {
+                    Offer::Taken(sp) => self.check_and_file(Input::Setpoint(u, sp), realtime),
+                    Offer::Waiting { evicted } => {
+                        let name = self.topics.setpoint(u).ros();
+                        for _ in 0..evicted {
+                            self.tally.count(
+                                &name,
+                                Dropped::Unvouched,
+                                &"waited too long for a LoRa configuration of this mission",
+                            );
+                        }
+                        Ok(Filed::Waiting)
+                    }
+                };
+            }
+            (Input::Setpoint(..), _) => {}
+        }
+        self.check_and_file(input, realtime)
+    }
+
     fn check_and_file(&mut self, input: Input, realtime: bool) -> Result<Filed, InputError> {
         let m = &*self.model;
-        let (nu, nv) = (m.n_uavs(), m.n_eds());
+        let nu = m.n_uavs();
         let dt = m.scenario.dt();
         let t = self.env.t() as u32;
-        let current = |step: u32| realtime || step == t;
+        // Lock step takes step t; real time the latest answers, of step t - 1 or t. An answer
+        // for a step not flown yet is bogus; one for an older step is stale.
+        let window = |step: u32| -> Result<bool, InputError> {
+            if step > t {
+                Err(InputError::StepWindow { step, t })
+            } else {
+                Ok(step == t || (realtime && step + 1 == t))
+            }
+        };
         let uav_in_range = |uav: usize| {
             if uav < nu {
                 Ok(())
@@ -371,18 +677,23 @@ impl SimCore {
         };
         match input {
             Input::Association(a) => {
-                if !current(a.step) {
+                if !window(a.step)? {
                     return Ok(Filed::OtherStep(a.step));
                 }
-                let bad_ed = a.uav_of_ed.iter().position(|&x| x < -1 || x >= nu as i32);
-                if a.uav_of_ed.len() != nv || bad_ed.is_some() {
-                    return Err(InputError::Association {
-                        step: a.step,
-                        len: a.uav_of_ed.len(),
-                        eds: nv,
-                        uavs: nu,
-                        bad_ed,
-                    });
+                let sc = &m.scenario;
+                if let Some(what) = glo_model::association::violation(
+                    &sc.association,
+                    sc.uav.altitude_m,
+                    t as usize,
+                    self.env.positions(),
+                    &m.eds,
+                    &self.published_up,
+                    &a.uav_of_ed,
+                ) {
+                    return Err(InputError::Association { step: a.step, what });
+                }
+                if !self.newest(0, a.step) {
+                    return Ok(Filed::OtherStep(a.step));
                 }
                 self.inputs.association = Some(a.uav_of_ed);
             }
@@ -393,7 +704,7 @@ impl SimCore {
                         uav,
                         stamp: sp.header.stamp,
                     })?;
-                if !current(step) {
+                if !window(step)? {
                     return Ok(Filed::OtherStep(step));
                 }
                 let p = &sp.pose.position;
@@ -405,11 +716,26 @@ impl SimCore {
                         y: p.y,
                     });
                 }
+                let area = &m.scenario.area;
+                let reach_m = m.scenario.uav.s_max_mps * dt;
+                let inside = |v: f64, max: f64| (-reach_m..=max + reach_m).contains(&v);
+                if !(inside(p.x, area.x_max_m) && inside(p.y, area.y_max_m)) {
+                    return Err(InputError::SetpointArea {
+                        uav,
+                        step,
+                        x: p.x,
+                        y: p.y,
+                        reach_m,
+                    });
+                }
+                if !self.newest(1 + 2 * uav, step) {
+                    return Ok(Filed::OtherStep(step));
+                }
                 self.inputs.setpoints[uav] = Some(wire::horizontal(&sp));
             }
             Input::Lora(uav, c) => {
                 uav_in_range(uav)?;
-                if !current(c.step) {
+                if !window(c.step)? {
                     return Ok(Filed::OtherStep(c.step));
                 }
                 let lora = &m.scenario.lora;
@@ -424,6 +750,9 @@ impl SimCore {
                         tp_table: lora.tp_dbm.clone(),
                     });
                 };
+                if !self.newest(2 + 2 * uav, c.step) {
+                    return Ok(Filed::OtherStep(c.step));
+                }
                 self.inputs.lora[uav] = Some((sf, tp));
             }
         }
@@ -456,9 +785,23 @@ impl SimCore {
     pub fn step(&mut self) -> Result<StepMetrics, StepError> {
         let t = self.env.t();
         if let Some(a) = &self.inputs.association {
+            // A gateway lost during the step decodes nothing: its EDs are unserved this step.
+            let a: Vec<i32> = a
+                .iter()
+                .map(|&x| {
+                    if x >= 0 && !self.up.get(x as usize).copied().unwrap_or(true) {
+                        glo_model::association::UNASSOCIATED
+                    } else {
+                        x
+                    }
+                })
+                .collect();
             self.env
-                .override_association(a)
+                .override_association(&a)
                 .map_err(|source| StepError::Association { t, source })?;
+        }
+        for (u, &up) in self.up.iter().enumerate() {
+            self.gateways.up_steps[u] += usize::from(up);
         }
         let before: Vec<Vector2<f64>> = self.env.positions().to_vec();
         let actions = self.actions();
@@ -480,6 +823,7 @@ impl SimCore {
         let l = &m.links;
         StepMetrics {
             header: wire::header(m.t, self.model.scenario.dt(), ""),
+            mission: self.mission.0,
             step: m.t as u32,
             ee_sys_bit_per_j: m.ee_sys,
             ee_global_bit_per_j: m.ee_global,
@@ -491,6 +835,7 @@ impl SimCore {
             decoded: l.decoded.clone(),
             reward: m.reward.clone(),
             done: m.done,
+            gateway_up: self.up.clone(),
         }
     }
 
@@ -500,9 +845,11 @@ impl SimCore {
     }
 }
 
-/// One message the sim node receives.
+/// One message the sim node receives, with the participant that sent it (`None`: this
+/// process's MAVLink vehicle links).
 enum Incoming {
-    Input(Input),
+    Input(Option<Participant>, Input),
+    Heartbeat(Participant, glo_msgs::glo_msgs::Heartbeat),
     ReadError(String, String),
 }
 
@@ -512,25 +859,100 @@ type Inbound<'a> = Pin<Box<dyn Stream<Item = Incoming> + 'a>>;
 fn accept(core: &mut SimCore, msg: Incoming, realtime: bool) -> bool {
     match msg {
         Incoming::ReadError(topic, e) => {
-            core.count_rejected();
-            tracing::warn!(topic, error = %e, "dropped a sample that does not decode");
+            core.count_undecodable(&topic, &e);
             false
         }
-        Incoming::Input(input) => match core.file(input, realtime) {
-            Ok(Filed::Taken) => true,
-            Ok(Filed::OtherStep(step)) => {
-                tracing::debug!(
-                    step,
-                    expected = core.t(),
-                    "ignoring an answer for another step"
+        // Every drop is counted and logged by the core's tally.
+        Incoming::Input(from, input) => {
+            matches!(core.file(from, input, realtime), Ok(Filed::Taken))
+        }
+        // Filed by the run loop, which watches the peers.
+        Incoming::Heartbeat(..) => false,
+    }
+}
+
+/// The sim's view of its peers: their heartbeats, and its own.
+struct Watch {
+    peers: Peers,
+    heartbeat: Publisher<glo_msgs::glo_msgs::Heartbeat>,
+    seq: u64,
+    mission: MissionId,
+    topic: String,
+}
+
+impl Watch {
+    /// Sends the sim's heartbeat.
+    async fn beat(&mut self, leaving: bool) -> Result<()> {
+        let hb = Peer::Sim.heartbeat(self.mission, self.seq, leaving);
+        self.seq += 1;
+        self.heartbeat
+            .async_publish(hb)
+            .await
+            .map_err(|e| anyhow::anyhow!("publishing the heartbeat: {e:?}"))
+    }
+
+    /// Files a heartbeat: a gateway heard again rejoins; the association node leaving in the
+    /// middle of the mission is fatal.
+    fn heard(
+        &mut self,
+        core: &mut SimCore,
+        from: Participant,
+        hb: &glo_msgs::glo_msgs::Heartbeat,
+    ) -> Result<()> {
+        let change = self
+            .peers
+            .heard_in(self.mission, core.tally_mut(), &self.topic, hb, from);
+        match change {
+            Some(c) => self.apply(core, c),
+            None => Ok(()),
+        }
+    }
+
+    /// Looks for peers silent for longer than the lease.
+    fn expire(&mut self, core: &mut SimCore) -> Result<()> {
+        for c in self.peers.expire(Instant::now(), liveness::LEASE) {
+            self.apply(core, c)?;
+        }
+        Ok(())
+    }
+
+    fn apply(&self, core: &mut SimCore, c: Change) -> Result<()> {
+        let t = core.t();
+        match c {
+            Change::Joined(Peer::Gateway(u)) => {
+                if !core.gateways_up().get(u as usize).copied().unwrap_or(true) {
+                    tracing::warn!(
+                        uav = u,
+                        step = t,
+                        "gateway {u} is back: it rejoins once it answers a current step"
+                    );
+                }
+                core.gateway_heard(u as usize);
+            }
+            Change::Lost(Peer::Gateway(u)) | Change::Left(Peer::Gateway(u)) => {
+                let event = if matches!(c, Change::Lost(_)) {
+                    "lost"
+                } else {
+                    "left"
+                };
+                tracing::warn!(
+                    uav = u,
+                    step = t,
+                    "gateway {u} {event} (no heartbeat for {:.1} s, or a goodbye): the mission \
+                     goes on without it, its EDs are re-associated at the next step",
+                    liveness::LEASE.as_secs_f64()
                 );
-                false
+                core.gateway_down(u as usize, event);
             }
-            Err(e) => {
-                tracing::error!("{e}");
-                false
-            }
-        },
+            Change::Lost(Peer::Association) | Change::Left(Peer::Association) => bail!(
+                "step {t}: the association node is gone (no heartbeat for {:.1} s, or it \
+                 stopped): no mission without association",
+                liveness::LEASE.as_secs_f64()
+            ),
+            Change::Joined(p) => tracing::debug!(peer = %p, "heard"),
+            Change::Lost(Peer::Sim) | Change::Left(Peer::Sim) => {}
+        }
+        Ok(())
     }
 }
 
@@ -565,6 +987,14 @@ pub async fn run(
             .collect::<Result<_, _>>()?,
     };
     let assoc_sub = dds::subscription(node, &topics.association())?;
+    let hb_sub = dds::subscription(node, &topics.heartbeat())?;
+    let mut watch = Watch {
+        peers: Peers::default(),
+        heartbeat: dds::publisher(node, &topics.heartbeat())?,
+        seq: 0,
+        mission: opts.mission,
+        topic: topics.heartbeat().ros(),
+    };
     let sp_subs = (0..n)
         .map(|u| dds::subscription(node, &topics.setpoint(u)))
         .collect::<Result<Vec<_>, _>>()?;
@@ -573,8 +1003,12 @@ pub async fn run(
         .collect::<Result<Vec<_>, _>>()?;
     let mut streams: Vec<Inbound<'_>> = Vec::new();
     streams.push(Box::pin(assoc_sub.async_stream().map(|r| match r {
-        Ok((m, _)) => Incoming::Input(Input::Association(m)),
-        Err(e) => Incoming::ReadError("association".into(), format!("{e:?}")),
+        Ok((m, info)) => Incoming::Input(Some(Participant::of(&info)), Input::Association(m)),
+        Err(e) => Incoming::ReadError(topics.association().ros(), format!("{e:?}")),
+    })));
+    streams.push(Box::pin(hb_sub.async_stream().map(|r| match r {
+        Ok((m, info)) => Incoming::Heartbeat(Participant::of(&info), m),
+        Err(e) => Incoming::ReadError(topics.heartbeat().ros(), format!("{e:?}")),
     })));
     let h = sc.uav.altitude_m;
     let mut vehicles = Vec::new();
@@ -598,30 +1032,32 @@ pub async fn run(
                 move |a: crate::vehicle::Accepted| {
                     let step = (f64::from(a.time_boot_ms) / step_ms).round() as usize;
                     let p = Vector2::new(a.enu[0], a.enu[1]);
-                    Incoming::Input(Input::Setpoint(
-                        a.uav,
-                        wire::pose_stamped(&p, a.enu[2], 0.0, step, dt),
-                    ))
+                    Incoming::Input(
+                        None,
+                        Input::Setpoint(a.uav, wire::pose_stamped(&p, a.enu[2], 0.0, step, dt)),
+                    )
                 },
             ),
         ));
     } else {
         for (u, s) in sp_subs.iter().enumerate() {
             streams.push(Box::pin(s.async_stream().map(move |r| match r {
-                Ok((m, _)) => Incoming::Input(Input::Setpoint(u, m)),
-                Err(e) => Incoming::ReadError(format!("uav{u}/setpoint"), format!("{e:?}")),
+                Ok((m, info)) => {
+                    Incoming::Input(Some(Participant::of(&info)), Input::Setpoint(u, m))
+                }
+                Err(e) => Incoming::ReadError(topics.setpoint(u).ros(), format!("{e:?}")),
             })));
         }
     }
     for (u, s) in lora_subs.iter().enumerate() {
         streams.push(Box::pin(s.async_stream().map(move |r| match r {
-            Ok((m, _)) => Incoming::Input(Input::Lora(u, m)),
-            Err(e) => Incoming::ReadError(format!("uav{u}/lora_config"), format!("{e:?}")),
+            Ok((m, info)) => Incoming::Input(Some(Participant::of(&info)), Input::Lora(u, m)),
+            Err(e) => Incoming::ReadError(topics.lora_config(u).ros(), format!("{e:?}")),
         })));
     }
     let mut incoming = futures::stream::select_all(streams);
 
-    let mut core = SimCore::new(Arc::clone(&model));
+    let mut core = SimCore::new(Arc::clone(&model), opts.mission, topics);
     eds_pub
         .async_publish(core.eds())
         .await
@@ -632,6 +1068,7 @@ pub async fn run(
         seed = sc.seed,
         steps = model.steps(),
         realtime = opts.realtime,
+        mission = %opts.mission,
         "mission starts"
     );
 
@@ -640,6 +1077,7 @@ pub async fn run(
     let shutdown = dds::shutdown_signal();
     tokio::pin!(shutdown);
     let mut next_tick = tokio::time::Instant::now();
+    let mut beat = tokio::time::interval(liveness::PERIOD);
 
     for t in 0..model.steps() {
         let published = publish_state(&pubs, core.state(), t).await?;
@@ -653,12 +1091,17 @@ pub async fn run(
             loop {
                 tokio::select! {
                     _ = tokio::time::sleep_until(next_tick) => break,
+                    _ = beat.tick() => {
+                        watch.beat(false).await?;
+                        watch.expire(&mut core)?;
+                    }
                     m = incoming.next() => match m {
+                        Some(Incoming::Heartbeat(from, hb)) => watch.heard(&mut core, from, &hb)?,
                         Some(m) => {
                             if accept(&mut core, m, true) {
                                 last_arrival = Some(Instant::now());
                             }
-                            if !step_done && core.inputs().complete() {
+                            if !step_done && core.step_complete() {
                                 step_done = true;
                                 if let Some(a) = last_arrival {
                                     latency.push((a - published).as_secs_f64() * 1e6);
@@ -672,9 +1115,14 @@ pub async fn run(
             }
         } else {
             let deadline = tokio::time::Instant::now() + opts.step_timeout;
-            while !core.inputs().complete() {
+            while !core.step_complete() {
                 tokio::select! {
+                    _ = beat.tick() => {
+                        watch.beat(false).await?;
+                        watch.expire(&mut core)?;
+                    }
                     m = incoming.next() => match m {
+                        Some(Incoming::Heartbeat(from, hb)) => watch.heard(&mut core, from, &hb)?,
                         Some(m) => {
                             if accept(&mut core, m, false) {
                                 last_arrival = Some(Instant::now());
@@ -685,7 +1133,7 @@ pub async fn run(
                     _ = tokio::time::sleep_until(deadline) => bail!(
                         "step {t}: nothing from {} within {:.1} s (is every node of the suite \
                          running on DDS domain {} under namespace `{}`?)",
-                        core.inputs().missing(topics).join(", "),
+                        core.missing().join(", "),
                         opts.step_timeout.as_secs_f64(),
                         node.domain_id(),
                         topics.namespace
@@ -708,12 +1156,14 @@ pub async fn run(
             .map_err(|e| anyhow::anyhow!("step {t}: publishing the metrics: {e:?}"))?;
     }
     publish_state(&pubs, core.state(), model.steps()).await?;
+    core.count_still_waiting();
     if core.rejected() > 0 {
         tracing::warn!(
             rejected = core.rejected(),
             "inputs were refused during the mission"
         );
     }
+    core.tally().log_totals("sim");
     let summary = core.summary();
     tracing::info!(
         ee_mbit_per_j = summary.ee_mbit_per_j,
@@ -733,6 +1183,7 @@ pub async fn run(
             .with_context(|| format!("writing {}", path.display()))?;
     }
     tokio::time::sleep(opts.linger).await;
+    watch.beat(true).await?;
     for v in vehicles {
         let (c, refused) = v.stop();
         if c.refused() > 0 || refused > 0 {
@@ -749,6 +1200,9 @@ pub async fn run(
         uavs: n,
         eds: v,
         seed: sc.seed,
+        mission: opts.mission.to_string(),
+        dropped: core.tally().clone(),
+        gateways: core.gateway_log().clone(),
     })
 }
 
@@ -786,6 +1240,19 @@ mod tests {
     use glo_model::policy::builtin_agent;
     use glo_model::{BuiltinPolicy, Scenario};
 
+    /// The mission of the tests, and the participants of a gateway and of a stranger.
+    const MISSION: MissionId = MissionId(0x5eed);
+    const GW: Participant = Participant([7; 12]);
+    const STRANGER: Participant = Participant([9; 12]);
+
+    fn core(m: &Arc<Model>) -> SimCore {
+        SimCore::new(
+            Arc::clone(m),
+            MISSION,
+            &Topics::new("/", m.steps()).unwrap(),
+        )
+    }
+
     fn model(sets: &[&str]) -> Arc<Model> {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
         Arc::new(Model::new(Scenario::default().with_overrides(&sets).unwrap()).unwrap())
@@ -801,6 +1268,7 @@ mod tests {
             Input::Lora(
                 u,
                 LoraConfig {
+                    mission: MISSION.0,
                     step: t as u32,
                     spreading_factor: lora.spreading_factors[m.effective_sf(a.sf)],
                     tx_power_dbm: lora.tp_dbm[m.effective_tp(a.tp)],
@@ -815,7 +1283,7 @@ mod tests {
         for policy in [BuiltinPolicy::Heuristic, BuiltinPolicy::Random] {
             let m = model(&["uav.count=3", "ed.count=60", "seed=23", "time.steps=40"]);
             let (n, dt) = (m.n_uavs(), m.scenario.dt());
-            let mut core = SimCore::new(Arc::clone(&m));
+            let mut core = core(&m);
             let mut env = Env::new(Arc::clone(&m), 0);
             let mut agents: Vec<_> = (0..n).map(|u| builtin_agent(policy, &m, 0, u)).collect();
             let d = m.obs.dim();
@@ -839,18 +1307,22 @@ mod tests {
                     .collect();
                 core.clear_inputs();
                 let assoc = Association {
+                    mission: MISSION.0,
                     step: t as u32,
                     uav_of_ed: env.association().to_vec(),
                     ..Default::default()
                 };
                 assert_eq!(
-                    core.file(Input::Association(assoc), false),
+                    core.file(Some(GW), Input::Association(assoc), false),
                     Ok(Filed::Taken)
                 );
                 for (u, a) in actions.iter().enumerate() {
-                    for i in answers(&m, u, &env.positions()[u], a, t) {
-                        assert_eq!(core.file(i, false), Ok(Filed::Taken));
-                    }
+                    let [sp, lora] = answers(&m, u, &env.positions()[u], a, t);
+                    // At step 0 the setpoint waits until the LoRa configuration vouches for
+                    // its participant, then both are in; later on it is taken at once.
+                    let first = if t == 0 { Filed::Waiting } else { Filed::Taken };
+                    assert_eq!(core.file(Some(GW), sp, false), Ok(first));
+                    assert_eq!(core.file(Some(GW), lora, false), Ok(Filed::Taken));
                 }
                 assert!(core.inputs().complete());
                 let msg = core.step().unwrap();
@@ -869,6 +1341,7 @@ mod tests {
                 assert_eq!(core.env().last().tp_idx, last.tp_idx);
             }
             assert_eq!(core.summary(), env.summary(), "{policy:?}");
+            assert!(core.tally().is_empty(), "{:?}", core.tally());
             // After the last step: poses and statuses, no gains (nothing to wait for).
             let st = core.state();
             assert!(st.gains.is_none());
@@ -880,7 +1353,7 @@ mod tests {
     #[test]
     fn without_answers_the_uavs_hover_and_a_step_past_the_end_is_refused() {
         let m = model(&["time.steps=4", "time.t_total_s=2"]);
-        let mut core = SimCore::new(Arc::clone(&m));
+        let mut core = core(&m);
         let mut env = Env::new(Arc::clone(&m), 0);
         let hover = Action {
             direction: m.mobility.directions_rad.len() / 2,
@@ -901,51 +1374,188 @@ mod tests {
     }
 
     #[test]
+    fn a_lost_gateway_flies_no_ed_and_rejoins_after_answering_a_current_step() {
+        let m = model(&["time.steps=10", "time.t_total_s=5"]);
+        let mut core = core(&m);
+        let hover = |core: &mut SimCore| {
+            let st = core.state();
+            let t = core.t() as u32;
+            let a = core.env().association().to_vec();
+            core.file(
+                None,
+                Input::Association(Association {
+                    mission: MISSION.0,
+                    step: t,
+                    uav_of_ed: a,
+                    ..Default::default()
+                }),
+                false,
+            )
+            .unwrap();
+            (st, core.step().unwrap())
+        };
+        let (st, _) = hover(&mut core);
+        assert_eq!(st.gains.unwrap().gateway_up, [true, true]);
+        // Lost during step 1: the step does not wait for it and its EDs are served by no one.
+        let _ = core.state();
+        core.gateway_down(1, "lost");
+        assert!(!core.missing().iter().any(|t| t.contains("uav1")));
+        let t = core.t() as u32;
+        let a = core.env().association().to_vec();
+        assert!(a.contains(&1));
+        core.file(
+            None,
+            Input::Association(Association {
+                mission: MISSION.0,
+                step: t,
+                uav_of_ed: a,
+                ..Default::default()
+            }),
+            false,
+        )
+        .unwrap();
+        let metrics = core.step().unwrap();
+        assert_eq!(metrics.associated[1], 0);
+        assert_eq!(metrics.gateway_up, [true, false]);
+        // Step 2: the gains say it is down; an association giving it EDs is refused.
+        let st = core.state();
+        assert_eq!(st.gains.unwrap().gateway_up, [true, false]);
+        let mut a = vec![-1; m.n_eds()];
+        a[0] = 1;
+        let e = core
+            .file(
+                None,
+                Input::Association(Association {
+                    mission: MISSION.0,
+                    step: 2,
+                    uav_of_ed: a,
+                    ..Default::default()
+                }),
+                false,
+            )
+            .unwrap_err();
+        assert!(e.to_string().contains("whose gateway is down"), "{e}");
+        // Heard again during step 2, it answers step 2: up again from step 3.
+        core.gateway_heard(1);
+        let lora = LoraConfig {
+            mission: MISSION.0,
+            step: 2,
+            spreading_factor: m.scenario.lora.spreading_factors[0],
+            tx_power_dbm: m.scenario.lora.tp_dbm[0],
+            ..Default::default()
+        };
+        core.file(Some(GW), Input::Lora(1, lora), false).unwrap();
+        assert_eq!(core.gateways_up(), [true, false]);
+        core.clear_inputs();
+        core.file(
+            None,
+            Input::Association(Association {
+                mission: MISSION.0,
+                step: 2,
+                uav_of_ed: vec![-1; m.n_eds()],
+                ..Default::default()
+            }),
+            false,
+        )
+        .unwrap();
+        core.step().unwrap();
+        let (st, _) = hover(&mut core);
+        assert_eq!(st.gains.unwrap().gateway_up, [true, true]);
+        let log = core.gateway_log();
+        assert_eq!(log.up_steps, [4, 2]);
+        assert_eq!(
+            log.events,
+            [
+                GatewayEvent {
+                    step: 1,
+                    uav: 1,
+                    event: "lost"
+                },
+                GatewayEvent {
+                    step: 3,
+                    uav: 1,
+                    event: "rejoined"
+                }
+            ]
+        );
+    }
+
+    #[test]
     fn bad_answers_are_refused_with_clear_errors() {
         let m = model(&["uav.count=3", "ed.count=60", "seed=41"]);
         let (dt, v) = (m.scenario.dt(), m.n_eds());
-        let mut core = SimCore::new(Arc::clone(&m));
+        let mut core = core(&m);
         let assoc = |step: u32, uav_of_ed: Vec<i32>| {
             Input::Association(Association {
+                mission: MISSION.0,
                 step,
                 uav_of_ed,
                 ..Default::default()
             })
         };
-        let short = core.file(assoc(0, vec![0; v - 1]), false).unwrap_err();
+        let short = core
+            .file(None, assoc(0, vec![0; v - 1]), false)
+            .unwrap_err();
         assert_eq!(
             short,
             InputError::Association {
                 step: 0,
-                len: 59,
-                eds: 60,
-                uavs: 3,
-                bad_ed: None
+                what: "59 entries for 60 EDs".into()
             }
         );
-        assert!(
-            short.to_string().starts_with(
-                "refused an association: it must give each of the 60 EDs a UAV in -1..3"
-            ),
-            "{short}"
+        assert_eq!(
+            short.to_string(),
+            "refused the association of step 0: 59 entries for 60 EDs (Algorithm 1's constraints)"
         );
         let mut a = vec![-1; v];
         a[17] = 3;
-        let e = core.file(assoc(0, a), false).unwrap_err().to_string();
-        assert!(e.contains("ED 17 out of range"), "{e}");
-        // Lock step ignores another step's answer; real time takes the latest.
+        let e = core.file(None, assoc(0, a), false).unwrap_err().to_string();
+        assert!(e.contains("ED 17 is given UAV 3, not one of -1..3"), "{e}");
+        // The model's own A[0] is taken; every ED on UAV 0 breaks the quota of 16.
+        let own = core.env().association().to_vec();
         assert_eq!(
-            core.file(assoc(5, vec![-1; v]), false),
-            Ok(Filed::OtherStep(5))
+            core.file(None, assoc(0, own.clone()), false),
+            Ok(Filed::Taken)
         );
-        assert_eq!(core.inputs().association, None);
-        assert_eq!(core.file(assoc(5, vec![2; v]), true), Ok(Filed::Taken));
-        assert_eq!(core.inputs().association, Some(vec![2; v]));
+        let e = core
+            .file(None, assoc(0, vec![0; v]), false)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("UAV 0 serves 60 EDs, over the quota Lambda_max = 16"),
+            "{e}"
+        );
+        // A step not flown yet is refused in lock step and in real time.
+        for realtime in [false, true] {
+            let e = core
+                .file(None, assoc(5, own.clone()), realtime)
+                .unwrap_err();
+            assert_eq!(e, InputError::StepWindow { step: 5, t: 0 });
+        }
+        assert_eq!(core.inputs().association, Some(own.clone()));
+        // Another mission's association is ignored and counted as such.
+        let mut foreign = Association {
+            mission: 0xbad,
+            uav_of_ed: own.clone(),
+            ..Default::default()
+        };
+        foreign.step = 0;
+        let e = core
+            .file(Some(STRANGER), Input::Association(foreign), false)
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "ignored a sample of mission 0000000000000bad (this is mission 0000000000005eed)"
+        );
+        assert_eq!(core.tally().get("/association", Dropped::OtherMission), 1);
+        assert_eq!(core.tally().get("/association", Dropped::Refused), 5);
 
         let p = Vector2::new(100.0, 200.0);
         let mut between = wire::pose_stamped(&p, 150.0, 0.0, 0, dt);
         between.header.stamp.nanosec += 1_000_000;
-        let e = core.file(Input::Setpoint(1, between), false).unwrap_err();
+        let e = core
+            .file(None, Input::Setpoint(1, between), false)
+            .unwrap_err();
         assert!(
             matches!(e, InputError::SetpointStamp { uav: 1, .. }),
             "{e:?}"
@@ -959,7 +1569,7 @@ mod tests {
         let mut odom = wire::pose_stamped(&p, 150.0, 0.0, 0, dt);
         odom.header.frame_id = "odom".into();
         for (sp, frame) in [(nan, "map"), (odom, "odom")] {
-            let e = core.file(Input::Setpoint(2, sp), false).unwrap_err();
+            let e = core.file(None, Input::Setpoint(2, sp), false).unwrap_err();
             assert!(
                 e.to_string()
                     .starts_with("refused a setpoint: it must be finite and in frame `map`")
@@ -967,12 +1577,47 @@ mod tests {
                 "{e}"
             );
         }
+        // Out of reach: beyond the area grown by one move (S_max dt = 15 m).
+        for far in [Vector2::new(1e12, -1e12), Vector2::new(-15.5, 10.0)] {
+            let sp = wire::pose_stamped(&far, 150.0, 0.0, 0, dt);
+            let e = core.file(None, Input::Setpoint(2, sp), false).unwrap_err();
+            assert!(
+                e.to_string().starts_with("refused a setpoint out of reach"),
+                "{e}"
+            );
+        }
+        let edge = wire::pose_stamped(&Vector2::new(-14.5, 1014.5), 150.0, 0.0, 0, dt);
+        assert_eq!(
+            core.file(None, Input::Setpoint(2, edge), false),
+            Ok(Filed::Taken)
+        );
         let good = wire::pose_stamped(&p, 150.0, 0.0, 0, dt);
         let e = core
-            .file(Input::Setpoint(3, good.clone()), false)
+            .file(None, Input::Setpoint(3, good.clone()), false)
             .unwrap_err();
         assert_eq!(e, InputError::Uav { uav: 3, uavs: 3 });
-        assert_eq!(core.file(Input::Setpoint(0, good), false), Ok(Filed::Taken));
+        assert_eq!(
+            core.file(None, Input::Setpoint(0, good.clone()), false),
+            Ok(Filed::Taken)
+        );
+        assert_eq!(core.inputs().setpoints[0], Some(p));
+        // Over DDS a setpoint waits for its participant to send a LoRa configuration of this
+        // mission: a stranger's never does, and its setpoint never reaches the step.
+        let elsewhere = wire::pose_stamped(&Vector2::new(900.0, 900.0), 150.0, 0.0, 0, dt);
+        assert_eq!(
+            core.file(Some(STRANGER), Input::Setpoint(0, elsewhere.clone()), false),
+            Ok(Filed::Waiting)
+        );
+        let foreign_lora = LoraConfig {
+            mission: 0xbad,
+            spreading_factor: m.scenario.lora.spreading_factors[0],
+            tx_power_dbm: m.scenario.lora.tp_dbm[0],
+            ..Default::default()
+        };
+        assert!(matches!(
+            core.file(Some(STRANGER), Input::Lora(0, foreign_lora), false),
+            Err(InputError::OtherMission { .. })
+        ));
         assert_eq!(core.inputs().setpoints[0], Some(p));
 
         let lora = &m.scenario.lora;
@@ -980,6 +1625,7 @@ mod tests {
             Input::Lora(
                 1,
                 LoraConfig {
+                    mission: MISSION.0,
                     step: 0,
                     spreading_factor: sf,
                     tx_power_dbm: tp,
@@ -989,7 +1635,7 @@ mod tests {
         };
         let (sf, tp) = (lora.spreading_factors[2], lora.tp_dbm[1]);
         for (bad_sf, bad_tp) in [(13, tp), (sf, tp + 1e-6), (sf, f64::NAN)] {
-            let e = core.file(cfg(bad_sf, bad_tp), false).unwrap_err();
+            let e = core.file(None, cfg(bad_sf, bad_tp), false).unwrap_err();
             assert!(
                 e.to_string()
                     .starts_with("refused a LoRa configuration outside the scenario's tables"),
@@ -997,19 +1643,26 @@ mod tests {
             );
         }
         // Within the model's TP tolerance (a dBm value that crossed a text format) it is taken.
-        assert_eq!(core.file(cfg(sf, tp + 1e-12), false), Ok(Filed::Taken));
-        assert_eq!(core.inputs().lora[1], Some((2, 1)));
-        assert_eq!(core.rejected(), 9);
-        assert!(!core.inputs().complete());
-        let topics = Topics::new("/", m.steps()).unwrap();
         assert_eq!(
-            core.inputs().missing(&topics),
-            [
-                "/uav0/lora_config",
-                "/uav1/setpoint",
-                "/uav2/setpoint",
-                "/uav2/lora_config"
-            ]
+            core.file(None, cfg(sf, tp + 1e-12), false),
+            Ok(Filed::Taken)
+        );
+        assert_eq!(core.inputs().lora[1], Some((2, 1)));
+        // Every refusal above is counted under its topic.
+        assert_eq!(core.rejected(), 14);
+        assert_eq!(core.tally().get("/uav2/setpoint", Dropped::Refused), 4);
+        assert_eq!(core.tally().get("/uav1/lora_config", Dropped::Refused), 3);
+        assert_eq!(
+            core.tally().get("/uav0/lora_config", Dropped::OtherMission),
+            1
+        );
+        // The stranger's setpoint still waits; at the mission's end it counts as unvouched.
+        core.count_still_waiting();
+        assert_eq!(core.tally().get("/uav0/setpoint", Dropped::Unvouched), 1);
+        assert!(!core.inputs().complete());
+        assert_eq!(
+            core.missing(),
+            ["/uav0/lora_config", "/uav1/setpoint", "/uav2/lora_config"]
         );
     }
 }

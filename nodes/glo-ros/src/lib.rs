@@ -9,11 +9,16 @@
 //! - `dds`: the context on a domain, nodes, typed publishers and subscriptions, the node
 //!   runner with its spinner;
 //! - `wire`: sim-time stamps and `map`-frame poses;
+//! - `mission`: the mission id every keyed sample carries, the participants that vouch for
+//!   poses and setpoints, and the tally of dropped samples;
+//! - `liveness`: the heartbeats every node sends and the peers each watches;
 //! - `logging`: the stderr subscriber with the DDS log filters.
 
 pub mod dds;
 pub mod error;
+pub mod liveness;
 pub mod logging;
+pub mod mission;
 pub mod msg;
 pub mod qos;
 pub mod topics;

@@ -93,6 +93,8 @@ suite_messages! {
     LoraConfig => glo_msgs::glo_msgs::LoraConfig,
     /// `glo_msgs/StepMetrics`.
     StepMetrics => glo_msgs::glo_msgs::StepMetrics,
+    /// `glo_msgs/Heartbeat`.
+    Heartbeat => glo_msgs::glo_msgs::Heartbeat,
 }
 
 struct RosName;

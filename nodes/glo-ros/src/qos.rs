@@ -12,6 +12,11 @@
 //!   data. Volatile ROS 2 subscribers (the `ros2 topic echo` default) match these writers.
 //! - **clock** (`/clock`): best effort, volatile, keep last 1, as rclcpp's `ClockQoS`: only the
 //!   newest time matters.
+//! - **heartbeat** (`/heartbeat`): best effort, volatile, keep last 1. Only the newest sign of
+//!   life matters and a late joiner needs no old one. Best effort because a reliable writer
+//!   keeps resending to a matched reader that died (until the dead participant's lease ends),
+//!   which was measured to delay the sim's heartbeats to the live nodes by more than a second
+//!   after a gateway was killed; the lease of ten periods absorbs lost datagrams.
 
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::QosProfile;
@@ -49,6 +54,14 @@ pub fn clock() -> QosProfile {
         .history(History::KeepLast { depth: 1 })
 }
 
+/// `/heartbeat`: best effort, volatile, keep last 1.
+pub fn heartbeat() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_best_effort()
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 1 })
+}
+
 /// Which of the suite's QoS profiles a topic uses (a column of the topic table).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum QosKind {
@@ -58,6 +71,8 @@ pub enum QosKind {
     Latched,
     /// `step(steps)`: reliable, transient local, keep last T + 1.
     Step,
+    /// `heartbeat()`: best effort, volatile, keep last 1.
+    Heartbeat,
 }
 
 impl QosKind {
@@ -67,6 +82,7 @@ impl QosKind {
             QosKind::Clock => clock(),
             QosKind::Latched => latched(),
             QosKind::Step => step(steps),
+            QosKind::Heartbeat => heartbeat(),
         }
     }
 }

@@ -2,7 +2,7 @@
 //! message type and QoS. The nodes, the recorder and the plots take all three from here.
 //!
 //! Names are relative to a suite namespace (`--namespace`, default `/`): `/eds`, `/gains`,
-//! `/association`, `/metrics` and, per UAV N, `/uavN/pose`, `/uavN/status`,
+//! `/association`, `/metrics`, `/heartbeat` and, per UAV N, `/uavN/pose`, `/uavN/status`,
 //! `/uavN/associated_eds`, `/uavN/setpoint`, `/uavN/lora_config`. `/clock` is always global, as
 //! ROS 2 expects. On the wire (DDS) ROS 2 prefixes `rt`: `rt/uav0/pose`. The QoS of each kind
 //! is documented in `qos`.
@@ -17,7 +17,8 @@ use std::marker::PhantomData;
 
 use glo_msgs::geometry_msgs::PoseStamped;
 use glo_msgs::glo_msgs::{
-    AssociatedEds, Association, EdPositions, GainMatrix, LoraConfig, StepMetrics, UavStatus,
+    AssociatedEds, Association, EdPositions, GainMatrix, Heartbeat, LoraConfig, StepMetrics,
+    UavStatus,
 };
 use glo_msgs::rosgraph_msgs::Clock;
 use ros2_client::names::NameError;
@@ -102,6 +103,9 @@ topic_table! {
         association: "association", Association, Step;
         /// `/metrics`, glo_msgs/StepMetrics; step QoS.
         metrics: "metrics", StepMetrics, Step;
+        /// `/heartbeat`, glo_msgs/Heartbeat: every node's sign of life, every 100 ms;
+        /// heartbeat QoS.
+        heartbeat: "heartbeat", Heartbeat, Heartbeat;
     }
     uav {
         /// `/uavN/pose`, geometry_msgs/PoseStamped (frame `map`); step QoS.
@@ -413,6 +417,7 @@ mod tests {
                 "/gains",
                 "/association",
                 "/metrics",
+                "/heartbeat",
                 "/uav0/pose",
                 "/uav0/status",
                 "/uav0/associated_eds",
@@ -432,6 +437,7 @@ mod tests {
             t.gains().erased(),
             t.association().erased(),
             t.metrics().erased(),
+            t.heartbeat().erased(),
             t.pose(1).erased(),
             t.status(1).erased(),
             t.associated_eds(1).erased(),
@@ -447,6 +453,8 @@ mod tests {
         assert_eq!(t.setpoint(0).qos, qos::step(400));
         assert_eq!(t.setpoint(0).erased().ty, MsgType::PoseStamped);
         assert_eq!(t.lora_config(0).erased().ty, MsgType::LoraConfig);
+        assert_eq!(t.heartbeat().qos, qos::heartbeat());
+        assert_eq!(t.heartbeat().erased().ty, MsgType::Heartbeat);
     }
 
     #[test]

@@ -49,6 +49,6 @@ pub(super) fn run(cli: Cli) -> Result<()> {
         r.loopback,
         &topics.namespace,
         "association",
-        async |node| associator::run(model, &topics, node).await,
+        async |node| associator::run(model, &topics, node, r.mission).await,
     )
 }

@@ -184,7 +184,7 @@ pub(super) fn run(cli: Cli) -> Result<()> {
         r.loopback,
         &topics.uav_namespace(cli.uav),
         "gateway",
-        async |node| gateway::run(model, &topics, node, cli.uav, agent, link).await,
+        async |node| gateway::run(model, &topics, node, cli.uav, agent, link, r.mission).await,
     )?;
     if let Some(p) = onnx {
         if p.failures() > 0 {

@@ -102,6 +102,7 @@ pub(super) fn run(cli: Cli) -> Result<()> {
             }
             None => None,
         },
+        mission: r.mission,
     };
     let topics = Topics::new(&r.namespace, model.steps())?;
     let report = dds::run_node(
