@@ -375,9 +375,13 @@ fn lock_step_names_what_it_waited_for_when_no_gateway_answers() {
                 "108",
                 "--loopback",
                 "--step-timeout-s",
-                "2",
+                "1",
+                "--start-timeout-s",
+                "3",
             ]),
             &[
+                // Step 0 waits the start timeout (the nodes may still be starting).
+                "within 3.0 s",
                 "step 0: nothing from",
                 "/uav0/setpoint",
                 "/uav1/lora_config",

@@ -48,6 +48,10 @@ pub struct MissionArgs {
     /// Lock step: seconds to wait for one step's answers before failing.
     #[arg(long, value_name = "S", default_value_t = 30.0)]
     step_timeout_s: f64,
+    /// Lock step: seconds to wait for step 0's answers while the nodes start (loading the
+    /// policy, building a large scenario: about 55 s for gateways at U = 20, V = 5000).
+    #[arg(long, value_name = "S", default_value_t = 300.0)]
+    start_timeout_s: f64,
     /// Seconds the whole mission may take before the suite is stopped.
     #[arg(long, value_name = "S", default_value_t = 900.0)]
     timeout_s: f64,
@@ -163,8 +167,8 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         PolicyArg::Onnx(p) => glo_policy::ModelCard::read(&glo_policy::card_path(p))?.name,
         b => b.builtin_name().unwrap_or_default().to_string(),
     };
-    if !(args.step_timeout_s > 0.0 && args.timeout_s > 0.0) {
-        bail!("--step-timeout-s and --timeout-s must be > 0");
+    if !(args.step_timeout_s > 0.0 && args.timeout_s > 0.0 && args.start_timeout_s > 0.0) {
+        bail!("--step-timeout-s, --start-timeout-s and --timeout-s must be > 0");
     }
     let (run_dir, temporary) = match &args.log_dir {
         Some(d) => (d.clone(), false),
@@ -214,6 +218,7 @@ pub fn mission(args: MissionArgs) -> Result<()> {
             loopback: Some(!args.network),
             realtime: Some(args.realtime),
             step_timeout_s: Some(args.step_timeout_s),
+            start_timeout_s: Some(args.start_timeout_s),
             mission_id: Some(mission.to_string()),
             mavlink_vehicle: vehicle,
             mavlink_signing_key: signing_key,

@@ -12,6 +12,7 @@
 //! loopback = false             # DDS on the loopback interface only
 //! realtime = false             # sim_node: pace steps at dt instead of lock step
 //! step_timeout_s = 30.0        # sim_node: how long lock step waits for a step's answers
+//! start_timeout_s = 300.0      # sim_node: how long lock step waits for step 0's answers
 //! mission_id = "3f9a0c17d2b4e605"  # the mission's key (hex); nodes ignore other missions
 //! [gateway]
 //! policy = "policies/glo_mappo_u2_v50.onnx"   # or heuristic, random
@@ -192,6 +193,8 @@ pub struct SuiteFile {
     pub loopback: Option<bool>,
     pub realtime: Option<bool>,
     pub step_timeout_s: Option<f64>,
+    /// sim_node: how long lock step waits for step 0's answers while the nodes start.
+    pub start_timeout_s: Option<f64>,
     /// The mission id (hex), as --mission-id.
     pub mission_id: Option<String>,
     /// sim_node: play each UAV's autopilot over MAVLink at this URL (port + N for UAV N).

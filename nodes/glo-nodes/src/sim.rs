@@ -44,6 +44,9 @@ pub struct SimOptions {
     pub realtime: bool,
     /// Lock step: how long to wait for one step's answers before giving up.
     pub step_timeout: Duration,
+    /// Lock step: how long to wait for step 0's answers (the nodes may still be starting:
+    /// loading a policy, building a large scenario).
+    pub start_timeout: Duration,
     /// How long to stay up after the last step so that readers get the final samples.
     pub linger: Duration,
     /// Write the per-step latencies (JSON) here.
@@ -60,6 +63,7 @@ impl Default for SimOptions {
         SimOptions {
             realtime: false,
             step_timeout: Duration::from_secs(30),
+            start_timeout: Duration::from_secs(300),
             linger: Duration::from_millis(500),
             latency_out: None,
             vehicles: None,
@@ -1114,7 +1118,12 @@ pub async fn run(
                 }
             }
         } else {
-            let deadline = tokio::time::Instant::now() + opts.step_timeout;
+            let timeout = if t == 0 {
+                opts.start_timeout.max(opts.step_timeout)
+            } else {
+                opts.step_timeout
+            };
+            let deadline = tokio::time::Instant::now() + timeout;
             while !core.step_complete() {
                 tokio::select! {
                     _ = beat.tick() => {
@@ -1134,7 +1143,7 @@ pub async fn run(
                         "step {t}: nothing from {} within {:.1} s (is every node of the suite \
                          running on DDS domain {} under namespace `{}`?)",
                         core.missing().join(", "),
-                        opts.step_timeout.as_secs_f64(),
+                        timeout.as_secs_f64(),
                         node.domain_id(),
                         topics.namespace
                     ),

@@ -40,6 +40,10 @@ pub(super) struct Cli {
     /// Lock step: seconds to wait for one step's answers before failing.
     #[arg(long, value_name = "S")]
     step_timeout_s: Option<f64>,
+    /// Lock step: seconds to wait for step 0's answers, while the other nodes start (a
+    /// gateway loading a policy for a large scenario takes tens of seconds); default 300.
+    #[arg(long, value_name = "S")]
+    start_timeout_s: Option<f64>,
     /// Seconds to stay up after the last step, so that readers get the final samples.
     #[arg(long, value_name = "S", default_value_t = 0.5)]
     linger_s: f64,
@@ -79,12 +83,20 @@ pub(super) fn run(cli: Cli) -> Result<()> {
         .step_timeout_s
         .or(r.file.suite.step_timeout_s)
         .unwrap_or(30.0);
+    let start = cli
+        .start_timeout_s
+        .or(r.file.suite.start_timeout_s)
+        .unwrap_or(300.0);
     if !(timeout.is_finite() && timeout > 0.0 && cli.linger_s.is_finite() && cli.linger_s >= 0.0) {
         bail!("--step-timeout-s must be > 0 and --linger-s >= 0");
+    }
+    if !(start.is_finite() && start > 0.0 && start <= 86_400.0) {
+        bail!("--start-timeout-s must be in (0, 86400] s, got {start}");
     }
     let opts = SimOptions {
         realtime: cli.realtime || r.file.suite.realtime.unwrap_or(false),
         step_timeout: Duration::from_secs_f64(timeout),
+        start_timeout: Duration::from_secs_f64(start),
         linger: Duration::from_secs_f64(cli.linger_s),
         latency_out: cli.latency_out,
         vehicles: match cli.mavlink_vehicle.or(r.file.suite.mavlink_vehicle.clone()) {
