@@ -2,7 +2,7 @@
 //! is dead. A lost gateway's EDs are re-associated to the remaining UAVs at the next step and
 //! the mission goes on; a restarted gateway rejoins; a dead sim or association node stops the
 //! nodes that remain, with a clear error, within 2 s. The nodes are started by hand here (no
-//! supervisor), each test on its own DDS domain (66-69, 72).
+//! supervisor), each test on its own DDS domain (65-69, 72).
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -18,8 +18,13 @@ fn node(name: &str) -> Command {
     c
 }
 
+/// The tests time detections of 1 to 2 s: they run one at a time, so that their suites do not
+/// compete for the CPU with each other.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// The nodes of one test, stopped (SIGKILL if SIGINT does not do) when dropped.
 struct Suite {
+    _turn: std::sync::MutexGuard<'static, ()>,
     dir: tempfile::TempDir,
     common: Vec<String>,
     procs: Vec<(String, Child)>,
@@ -34,6 +39,9 @@ impl Suite {
         common.extend(["--mission-id".into(), format!("{domain:x}")]);
         common.extend(extra.iter().map(|s| s.to_string()));
         Suite {
+            _turn: ONE_AT_A_TIME
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner),
             dir: tempfile::tempdir().unwrap(),
             common,
             procs: Vec::new(),
@@ -172,38 +180,60 @@ fn numbers(s: &Value) -> String {
 }
 
 #[test]
-fn in_lock_step_a_lost_gateways_eds_are_re_associated_and_the_mission_goes_on() {
+fn in_lock_step_a_lost_gateways_eds_are_re_associated_and_a_restarted_gateway_rejoins() {
     let clean = flown(66, LONG, &["--step-timeout-s", "60"], None);
-    let lossy = flown(67, LONG, &["--step-timeout-s", "60"], Some((1500, None)));
+    let lost_only = flown(67, LONG, &["--step-timeout-s", "60"], Some((1500, None)));
+    let rejoined = flown(
+        65,
+        LONG,
+        &["--step-timeout-s", "60"],
+        Some((1500, Some(2000))),
+    );
     let steps = 8000u64;
     assert_eq!(clean["gateways"]["events"], serde_json::json!([]));
     assert_eq!(
         clean["gateways"]["up_steps"],
         serde_json::json!([steps, steps])
     );
-    let ev = events(&lossy);
+    let ev = events(&lost_only);
     assert_eq!(ev.len(), 1, "{ev:?}");
     let (lost, uav, what) = ev[0].clone();
     assert_eq!((uav, what.as_str()), (1, "lost"));
     assert!(0 < lost && lost < steps, "{ev:?}");
     // Gateway 1 flew the steps before its loss, gateway 0 all of them.
     assert_eq!(
-        lossy["gateways"]["up_steps"],
+        lost_only["gateways"]["up_steps"],
         serde_json::json!([steps, lost])
     );
     // Without gateway 1 its EDs went to UAV 0 as far as range and quota allow: fewer EDs were
     // served on average, and no step failed.
-    let (a_clean, a_lossy) = (
+    let (a_clean, a_lost) = (
         clean["associated_mean"].as_f64().unwrap(),
-        lossy["associated_mean"].as_f64().unwrap(),
+        lost_only["associated_mean"].as_f64().unwrap(),
     );
-    assert!(a_lossy < a_clean, "{a_lossy} vs {a_clean}");
-    assert_eq!(lossy["steps"], steps);
-    assert_eq!(lossy["collisions"], 0);
+    assert!(a_lost < a_clean, "{a_lost} vs {a_clean}");
+    assert_eq!(lost_only["steps"], steps);
+    assert_eq!(lost_only["collisions"], 0);
+    // Started again 2 s later, it catches up with the mission's history, answers a current
+    // step and flies again from the next one.
+    let ev = events(&rejoined);
+    assert_eq!(ev.len(), 2, "{ev:?}");
+    let ((lost2, u0, e0), (back, u1, e1)) = (ev[0].clone(), ev[1].clone());
+    assert_eq!(
+        (u0, e0.as_str(), u1, e1.as_str()),
+        (1, "lost", 1, "rejoined")
+    );
+    assert!(0 < lost2 && lost2 < back && back < steps, "{ev:?}");
+    assert_eq!(
+        rejoined["gateways"]["up_steps"],
+        serde_json::json!([steps, steps - (back - lost2)])
+    );
     println!(
-        "lock step, 8000 steps: clean {}; gateway 1 lost at step {lost}: {}",
+        "lock step, 8000 steps: clean {}; gateway 1 lost at step {lost}: {}; lost at {lost2} \
+         and back at {back}: {}",
         numbers(&clean),
-        numbers(&lossy)
+        numbers(&lost_only),
+        numbers(&rejoined)
     );
 }
 
@@ -229,6 +259,10 @@ fn in_real_time_a_restarted_gateway_rejoins() {
     assert_eq!(up[0], 150);
     let up1 = up[1].as_u64().unwrap();
     assert!(up1 >= lost && up1 <= 150 - (back - lost), "{up1}: {ev:?}");
+    println!(
+        "real time: up_steps {up1}, 150 - (back - lost) = {}",
+        150 - (back - lost)
+    );
     println!(
         "real time, 150 steps of 0.2 s: gateway 1 lost at step {lost}, back at {back}: {}",
         numbers(&lossy)
