@@ -175,7 +175,7 @@ def realtime(args):
     time.sleep(1.0)
     start("sim", "sim_node", ["--realtime"])
     t0 = time.time()
-    rows, kills, restarts, gen = [], 0, 0, 0
+    rows, kills, restarts = [], 0, 0
     next_sample, period = t0, args.restart_every_s
     next_kill, next_restart = t0 + period / 2, None
     bar = tqdm(total=int(args.minutes * 60), desc="real-time soak", unit="s")
@@ -196,9 +196,7 @@ def realtime(args):
                 kills += 1
                 next_restart = now + period / 2
             elif next_restart is not None and now >= next_restart:
-                gen += 1
-                name = "gateway_1"
-                start(name, "gateway_node", ["--uav", "1"])
+                start("gateway_1", "gateway_node", ["--uav", "1"])
                 restarts += 1
                 next_restart, next_kill = None, now + period / 2
             time.sleep(0.2)

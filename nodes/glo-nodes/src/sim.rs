@@ -31,7 +31,7 @@ use glo_msgs::glo_msgs::{
 };
 use glo_msgs::rosgraph_msgs::Clock;
 use glo_ros::liveness::{self, Change, Peer, Peers};
-use glo_ros::mission::{Dropped, MissionId, Offer, Participant, Tally, Vouched};
+use glo_ros::mission::{self, Dropped, Keyed, MissionId, Offer, Participant, Tally, Vouched};
 use glo_ros::topics::Topics;
 use glo_ros::{dds, wire};
 use ros2_client::{Node, Publisher};
@@ -601,20 +601,14 @@ impl SimCore {
         input: Input,
         realtime: bool,
     ) -> Result<Filed, InputError> {
-        let key = |k: u64| {
-            if k == self.mission.0 {
-                Ok(())
-            } else {
-                Err(InputError::OtherMission {
-                    key: MissionId(k),
-                    mission: self.mission,
-                })
-            }
+        let mission = self.mission;
+        let key = |m: &dyn Keyed| {
+            mission::check(mission, m).map_err(|key| InputError::OtherMission { key, mission })
         };
         match (&input, from) {
-            (Input::Association(a), _) => key(a.mission)?,
+            (Input::Association(a), _) => key(a)?,
             (Input::Lora(u, c), from) => {
-                key(c.mission)?;
+                key(c)?;
                 if let (Some(p), Some(v)) = (from, self.vouched.get_mut(*u)) {
                     let u = *u;
                     for sp in v.vouch(p) {

@@ -215,7 +215,7 @@ fn power_of_ten(mut n: u64) -> bool {
 }
 
 /// Checks a keyed sample's mission: `Ok` when it is `mission`'s, else the sample's key.
-pub fn check<M: Keyed>(mission: MissionId, m: &M) -> Result<(), MissionId> {
+pub fn check<M: Keyed + ?Sized>(mission: MissionId, m: &M) -> Result<(), MissionId> {
     if m.mission() == mission.0 {
         Ok(())
     } else {
