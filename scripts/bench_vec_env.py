@@ -15,8 +15,8 @@ import numpy as np
 import glo_env
 
 
-def bench(u: int, v: int, n: int, seconds: float) -> dict:
-    env = glo_env.VecEnv(n, uavs=u, eds=v)
+def bench(u: int, v: int, n: int, seconds: float, threads: int = 1) -> dict:
+    env = glo_env.VecEnv(n, uavs=u, eds=v, threads=threads)
     env.reset()
     rng = np.random.default_rng(0)
     acts = [env.sample_actions(rng) for _ in range(64)]
@@ -40,16 +40,19 @@ def bench(u: int, v: int, n: int, seconds: float) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1],
+                    help="threads stepping the batch (VecEnv(threads=...)); one table row per value")
     args = ap.parse_args()
-    print(f"{'U':>3} {'V':>4} {'n':>3} {'env steps/s':>12} {'batched step':>13} {'Rust step':>10} {'Python overhead':>16}")
+    print(f"{'U':>3} {'V':>4} {'n':>3} {'thr':>3} {'env steps/s':>12} {'batched step':>13} {'Rust step':>10} {'Python overhead':>16}")
     for u, v in [(2, 50), (5, 400)]:
         for n in [1, 16, 64]:
-            r = bench(u, v, n, args.seconds)
-            over = r["full_s"] - r["rust_s"]
-            print(
-                f"{u:>3} {v:>4} {n:>3} {n / r['full_s']:>12,.0f} {r['full_s'] * 1e6:>10.1f} us"
-                f" {r['rust_s'] * 1e6:>7.1f} us {over * 1e6:>10.1f} us ({over / r['rust_s']:.0%})"
-            )
+            for threads in args.threads:
+                r = bench(u, v, n, args.seconds, threads)
+                over = r["full_s"] - r["rust_s"]
+                print(
+                    f"{u:>3} {v:>4} {n:>3} {threads:>3} {n / r['full_s']:>12,.0f} {r['full_s'] * 1e6:>10.1f} us"
+                    f" {r['rust_s'] * 1e6:>7.1f} us {over * 1e6:>10.1f} us ({over / r['rust_s']:.0%})"
+                )
 
 
 if __name__ == "__main__":

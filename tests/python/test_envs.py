@@ -152,3 +152,20 @@ def test_same_seed_same_episode_other_seed_other_layout(rng):
     np.testing.assert_array_equal(runs[0], runs[1])
     assert not np.array_equal(runs[0], runs[2])
     assert glo_env.make_scenario(seed=7).ed_positions != glo_env.make_scenario(seed=233).ed_positions
+
+
+def test_vec_env_on_two_threads_equals_one():
+    """VecEnv(threads=2) steps its environments on two threads: the same arrays bit for bit,
+    across episode ends; threads=0 is refused."""
+    one = glo_env.VecEnv(3, uavs=2, eds=40, time__steps=9, time__t_total_s=4.5)
+    two = glo_env.VecEnv(3, uavs=2, eds=40, time__steps=9, time__t_total_s=4.5, threads=2)
+    assert two._core.threads == 2
+    rng = np.random.default_rng(5)
+    for _ in range(25):
+        act = one.sample_actions(rng)
+        a, b = one.step(act), two.step(act)
+        for x, y in zip(a[:4], b[:4]):
+            assert np.array_equal(x, y)
+        assert np.array_equal(a[4]["ee_sys"], b[4]["ee_sys"])
+    with pytest.raises(ValueError, match="threads"):
+        glo_env.VecEnv(1, uavs=2, eds=40, threads=0)

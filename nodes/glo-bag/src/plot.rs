@@ -842,11 +842,8 @@ mod tests {
             .unwrap();
         let model = Arc::new(glo_model::Model::new(sc).unwrap());
         let mut env = glo_model::Env::new(Arc::clone(&model), 0);
-        let mut agents: Vec<_> = (0..model.n_uavs())
-            .map(|u| {
-                glo_model::policy::builtin_agent(glo_model::BuiltinPolicy::Heuristic, &model, 0, u)
-            })
-            .collect();
+        let mut agents =
+            glo_model::policy::builtin_agents(glo_model::BuiltinPolicy::Heuristic, &model, 0);
         let mut lines = vec![serde_json::to_value(TraceHeader::of(&env)).unwrap()];
         glo_model::episode::run_episode(&mut env, &mut agents, 0, |e| {
             lines.push(serde_json::to_value(TraceStep::of(e)).unwrap());
@@ -917,11 +914,8 @@ mod tests {
             .unwrap();
         let model = Arc::new(glo_model::Model::new(sc).unwrap());
         let mut env = glo_model::Env::new(Arc::clone(&model), 0);
-        let mut agents: Vec<_> = (0..model.n_uavs())
-            .map(|u| {
-                glo_model::policy::builtin_agent(glo_model::BuiltinPolicy::Heuristic, &model, 0, u)
-            })
-            .collect();
+        let mut agents =
+            glo_model::policy::builtin_agents(glo_model::BuiltinPolicy::Heuristic, &model, 0);
         let tmp = tempfile::tempdir().unwrap();
         let trace = tmp.path().join("t.jsonl");
         let mut text = serde_json::to_string(&TraceHeader::of(&env)).unwrap() + "\n";

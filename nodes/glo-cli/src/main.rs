@@ -8,13 +8,14 @@ use std::sync::Arc;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use glo_model::episode::{run_episode, TraceHeader, TraceStep};
-use glo_model::policy::builtin_agent;
+use glo_model::policy::builtin_agents;
 use glo_model::{AgentPolicy, BuiltinPolicy, Env, EpisodeSummary, Model};
 use glo_nodes::config::{PolicyArg, ScenarioArgs};
 use glo_policy::{BackendChoice, OnnxPolicy};
 use serde::Deserialize;
 
 mod bag_cmds;
+mod bench;
 mod mission;
 mod node;
 use serde_json::json;
@@ -55,6 +56,9 @@ enum Command {
     /// Check or run an exported policy (NAME.onnx beside its model card NAME.json).
     #[command(subcommand)]
     Policy(PolicyCommand),
+    /// Time the model's step at one scenario size (single core, random actions): the step, the
+    /// observations, the state and the rest of the gain matrix, mean per step.
+    BenchStep(bench::BenchStepArgs),
     /// Run one node of the suite in this process (hidden): `glo node sim|association|gateway
     /// ARGS...` is `sim_node ARGS...`, `association_node ARGS...` or `gateway_node ARGS...`: the
     /// same flags (`glo node sim --help`), logs, stdout and exit code. Everything after the
@@ -149,6 +153,7 @@ fn main() -> Result<()> {
         Command::Policy(PolicyCommand::Check(args)) => policy_check(args),
         Command::Policy(PolicyCommand::Run(args)) => policy_run(args),
         Command::Node(args) => node::node(args),
+        Command::BenchStep(args) => bench::bench_step(args),
     }
 }
 
@@ -309,7 +314,7 @@ fn episode(args: EpisodeArgs) -> Result<()> {
     let mut env = Env::new(Arc::clone(&model), 0);
     let (mut agents, policy, onnx): (Vec<Box<dyn AgentPolicy>>, String, _) = match &args.policy {
         PolicyArg::Builtin(kind) => (
-            (0..n).map(|u| builtin_agent(*kind, &model, 0, u)).collect(),
+            builtin_agents(*kind, &model, 0),
             match kind {
                 BuiltinPolicy::Random => "random".to_string(),
                 BuiltinPolicy::Heuristic => "heuristic".to_string(),

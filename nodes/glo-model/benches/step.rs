@@ -1,6 +1,7 @@
 //! One environment step as training takes it: `Env::step`, then `Env::write_observations` and
-//! `Env::write_state` into preallocated buffers, at (U, V) = (2, 50), (5, 400), (20, 5000) on
-//! the default scenario otherwise; and `BatchEnv::step_multi` with n = 64 at (2, 50).
+//! `Env::write_state` into preallocated buffers, at (U, V) = (2, 50), (5, 400), (20, 5000) and
+//! (50, 10000) on the default scenario otherwise; and `BatchEnv::step_multi` with n = 64 at
+//! (2, 50) on 1 and 2 threads.
 //!
 //! Actions are uniformly random, drawn before timing (one episode's worth, replayed in a
 //! cycle). An episode that ends is reset inside the timed loop (one reset every T = 400 steps,
@@ -45,7 +46,7 @@ fn random_actions(model: &Model, steps: usize, agents: usize, seed: u64) -> Vec<
 fn env_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("env_step");
     group.throughput(Throughput::Elements(1));
-    for (n_uavs, n_eds) in [(2, 50), (5, 400), (20, 5000)] {
+    for (n_uavs, n_eds) in [(2, 50), (5, 400), (20, 5000), (50, 10000)] {
         let m = model(n_uavs, n_eds);
         let actions = random_actions(&m, m.steps(), n_uavs, 7);
         let mut env = Env::new(Arc::clone(&m), 0);
@@ -86,22 +87,25 @@ fn batch_step_multi(c: &mut Criterion) {
                 .collect()
         })
         .collect();
-    let mut batch = BatchEnv::new(Arc::clone(&m), n);
-    let mut k = 0usize;
     let mut group = c.benchmark_group("batch_step_multi");
     group.throughput(Throughput::Elements(n as u64));
-    group.bench_function(
-        BenchmarkId::from_parameter(format!("n{n}_U{n_uavs}_V{n_eds}")),
-        |b| {
-            b.iter(|| {
-                batch
-                    .step_multi(black_box(&actions[k % actions.len()]))
-                    .expect("valid actions");
-                k += 1;
-                black_box((&batch.obs, &batch.state, &batch.reward));
-            })
-        },
-    );
+    for threads in [1, 2] {
+        let mut batch = BatchEnv::new(Arc::clone(&m), n);
+        batch.set_threads(threads).expect("a thread pool");
+        let mut k = 0usize;
+        group.bench_function(
+            BenchmarkId::from_parameter(format!("n{n}_U{n_uavs}_V{n_eds}_threads{threads}")),
+            |b| {
+                b.iter(|| {
+                    batch
+                        .step_multi(black_box(&actions[k % actions.len()]))
+                        .expect("valid actions");
+                    k += 1;
+                    black_box((&batch.obs, &batch.state, &batch.reward));
+                })
+            },
+        );
+    }
     group.finish();
 }
 

@@ -20,7 +20,12 @@ pub fn in_range(
     uav: &Vector2<f64>,
     ed: &Vector2<f64>,
 ) -> bool {
-    let h2 = (uav - ed).norm_squared();
+    in_range_sq(cfg, altitude_m, (uav - ed).norm_squared())
+}
+
+/// The range test of Algorithm 1 on the squared horizontal distance `h2` = ||q_u - g_v||^2.
+#[inline]
+pub fn in_range_sq(cfg: &AssociationCfg, altitude_m: f64, h2: f64) -> bool {
     let d2 = match cfg.range_distance {
         DistanceKind::ThreeD => h2 + altitude_m * altitude_m,
         DistanceKind::Horizontal => h2,
@@ -56,33 +61,154 @@ pub fn gain_based_among(
     load: &mut [usize],
     out: &mut [i32],
 ) -> Result<(), ModelError> {
-    let is_up = |u: usize| up.map_or(true, |m| m.get(u).copied().unwrap_or(true));
-    load.iter_mut().for_each(|l| *l = 0);
-    for (v, ed) in eds.iter().enumerate() {
-        let mut best = UNASSOCIATED;
-        let mut best_gain = f64::NEG_INFINITY;
-        for (u, q) in uavs.iter().enumerate() {
-            // In dB: the same order as the linear gains, finite exactly when G is finite and > 0.
-            let g = gains.get_db(u, v);
-            if !g.is_finite() {
+    check_gains(gains, uavs.len(), eds.len())?;
+    gain_based_with(
+        cfg,
+        altitude_m,
+        uavs,
+        eds,
+        up,
+        load,
+        out,
+        Ranking::Gains,
+        |u, v| gains.get_db(u, v),
+    );
+    Ok(())
+}
+
+/// Refuses a gain matrix that is not `n_uavs` x `n_eds`, or with an entry that is not finite
+/// (G not finite and positive), naming the first in Algorithm 1's order (EDs outer, UAVs
+/// inner), wherever it is.
+pub fn check_gains(gains: &GainMatrix, n_uavs: usize, n_eds: usize) -> Result<(), ModelError> {
+    if gains.n_uavs != n_uavs || gains.n_eds != n_eds || gains.db.len() != n_uavs * n_eds {
+        return Err(ModelError::Shape {
+            what: "gain matrix (UAVs x EDs)",
+            expected: n_uavs * n_eds,
+            got: gains.db.len(),
+        });
+    }
+    for v in 0..gains.n_eds {
+        for u in 0..gains.n_uavs {
+            if !gains.get_db(u, v).is_finite() {
                 return Err(ModelError::BadGain {
                     uav: u,
                     ed: v,
                     value: gains.get(u, v),
                 });
             }
-            if is_up(u) && load[u] < cfg.quota && in_range(cfg, altitude_m, q, ed) && g > best_gain
-            {
-                best = u as i32;
-                best_gain = g;
-            }
         }
-        if best >= 0 {
-            load[best as usize] += 1;
-        }
-        out[v] = best;
     }
     Ok(())
+}
+
+/// How Algorithm 1 ranks the eligible UAVs of an ED.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Ranking {
+    /// By G_{u,v}, every eligible UAV's gain asked for.
+    Gains,
+    /// By distance first: the gain falls strictly with the 3-D distance at this altitude
+    /// (`channel::gain_falls_with_distance`), so only UAVs within a relative 1e-6 of the
+    /// nearest one's squared distance can have the highest gain, and their gains are asked for
+    /// only when there are several (the exact comparison, ties to the lowest index). A factor
+    /// 1 + 1e-6 in squared distance is >= 4e-6 dB of path loss (eq. 10's log term alone),
+    /// millions of times the rounding of a computed gain, so the result is the same bit for
+    /// bit as ranking by gains.
+    Distance { altitude_m: f64 },
+}
+
+/// Relative margin in squared 3-D distance within which `Ranking::Distance` compares gains.
+const DISTANCE_TIE: f64 = 1e-6;
+
+/// Algorithm 1 with the gains G_{u,v} in dB taken from `gain_db(u, v)`, which is asked only
+/// for UAVs that are eligible for ED v (gateway up, quota left, in R_comm) and, under
+/// `Ranking::Distance`, only to break a near tie in distance; never once every gateway is
+/// full. The same assignment as [`gain_based_among`] on the full matrix, bit for bit.
+#[allow(clippy::too_many_arguments)]
+pub fn gain_based_with(
+    cfg: &AssociationCfg,
+    altitude_m: f64,
+    uavs: &[Vector2<f64>],
+    eds: &[Vector2<f64>],
+    up: Option<&[bool]>,
+    load: &mut [usize],
+    out: &mut [i32],
+    ranking: Ranking,
+    mut gain_db: impl FnMut(usize, usize) -> f64,
+) {
+    let is_up = |u: usize| up.map_or(true, |m| m.get(u).copied().unwrap_or(true));
+    load.iter_mut().for_each(|l| *l = 0);
+    // The UAVs that can still take an ED (gateway up, quota left), in index order, and their
+    // positions side by side; once none is left, every remaining ED stays unassociated.
+    let mut open: Vec<usize> = (0..uavs.len())
+        .filter(|&u| is_up(u) && cfg.quota > 0)
+        .collect();
+    let mut open_at: Vec<Vector2<f64>> = open.iter().map(|&u| uavs[u]).collect();
+    // Eligible UAVs of one ED (slots in `open`) with their squared 3-D distance.
+    let mut near: Vec<(usize, f64)> = Vec::with_capacity(open.len());
+    for (v, ed) in eds.iter().enumerate() {
+        if open.is_empty() {
+            out[v..].iter_mut().for_each(|a| *a = UNASSOCIATED);
+            return;
+        }
+        // The slot in `open` of the UAV ED v joins.
+        let mut best: Option<usize> = None;
+        match ranking {
+            Ranking::Gains => {
+                let mut best_gain = f64::NEG_INFINITY;
+                for (k, q) in open_at.iter().enumerate() {
+                    if in_range(cfg, altitude_m, q, ed) {
+                        // In dB: the same order as the linear gains.
+                        let g = gain_db(open[k], v);
+                        if g > best_gain {
+                            best = Some(k);
+                            best_gain = g;
+                        }
+                    }
+                }
+            }
+            Ranking::Distance { altitude_m: h } => {
+                near.clear();
+                let mut nearest = f64::INFINITY;
+                for (k, q) in open_at.iter().enumerate() {
+                    let h2 = (q - ed).norm_squared();
+                    if in_range_sq(cfg, altitude_m, h2) {
+                        // As the gain sees it: horizontal squared distance plus H^2.
+                        let d2 = h2 + h * h;
+                        nearest = nearest.min(d2);
+                        near.push((k, d2));
+                    }
+                }
+                let band = nearest * (1.0 + DISTANCE_TIE);
+                let mut within = near.iter().filter(|&&(_, d2)| d2 <= band);
+                if let Some(&(first, _)) = within.next() {
+                    best = Some(first);
+                    let mut rest = within.peekable();
+                    if rest.peek().is_some() {
+                        let mut best_gain = gain_db(open[first], v);
+                        for &(k, _) in rest {
+                            let g = gain_db(open[k], v);
+                            if g > best_gain {
+                                best = Some(k);
+                                best_gain = g;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out[v] = match best {
+            Some(k) => {
+                let u = open[k];
+                load[u] += 1;
+                if load[u] == cfg.quota {
+                    open.remove(k);
+                    open_at.remove(k);
+                }
+                u as i32
+            }
+            None => UNASSOCIATED,
+        };
+    }
 }
 
 /// Random association (ablation): EDs in index order each join a uniformly drawn UAV among the
@@ -113,7 +239,15 @@ pub fn random_among<R: Rng>(
 ) {
     let is_up = |u: usize| up.map_or(true, |m| m.get(u).copied().unwrap_or(true));
     load.iter_mut().for_each(|l| *l = 0);
+    let mut open = (0..uavs.len())
+        .filter(|&u| is_up(u) && cfg.quota > 0)
+        .count();
     for (v, ed) in eds.iter().enumerate() {
+        // No UAV can take an ED: none is drawn for (no random number is used up).
+        if open == 0 {
+            out[v..].iter_mut().for_each(|a| *a = UNASSOCIATED);
+            return;
+        }
         let eligible =
             |u: usize| is_up(u) && load[u] < cfg.quota && in_range(cfg, altitude_m, &uavs[u], ed);
         let n = (0..uavs.len()).filter(|&u| eligible(u)).count();
@@ -126,6 +260,9 @@ pub fn random_among<R: Rng>(
                 .nth(k)
                 .expect("k < n");
             load[u] += 1;
+            if load[u] == cfg.quota {
+                open -= 1;
+            }
             u as i32
         };
     }
@@ -196,27 +333,63 @@ impl Associator {
         eds: &[Vector2<f64>],
         out: &mut [i32],
     ) -> Result<(), ModelError> {
+        if self.computes_gain_based(t) {
+            check_gains(gains, uavs.len(), eds.len())?;
+        }
+        self.assign_with(t, uavs, eds, out, Ranking::Gains, |u, v| gains.get_db(u, v));
+        Ok(())
+    }
+
+    /// [`Associator::assign`] with G_{u,v} in dB from `gain_db(u, v)`, asked only for the
+    /// pairs Algorithm 1 compares under `ranking` (see [`gain_based_with`]); the caller vouches
+    /// for the gains (and, for `Ranking::Distance`, that they are the model's).
+    pub fn assign_with(
+        &mut self,
+        t: usize,
+        uavs: &[Vector2<f64>],
+        eds: &[Vector2<f64>],
+        out: &mut [i32],
+        ranking: Ranking,
+        gain_db: impl FnMut(usize, usize) -> f64,
+    ) {
         let h = self.altitude_m;
-        let changed = std::mem::take(&mut self.up_changed);
+        let gain_based = self.computes_gain_based(t);
+        self.up_changed = false;
         let up = Some(self.up.as_slice());
         match self.cfg.scheme {
-            AssociationScheme::Fixed if t > 0 && !changed => Ok(()),
-            AssociationScheme::Gain | AssociationScheme::Fixed => {
-                gain_based_among(&self.cfg, h, gains, uavs, eds, up, &mut self.load, out)
-            }
-            AssociationScheme::Random => {
-                random_among(
-                    &self.cfg,
-                    h,
-                    uavs,
-                    eds,
-                    up,
-                    &mut self.rng,
-                    &mut self.load,
-                    out,
-                );
-                Ok(())
-            }
+            AssociationScheme::Random => random_among(
+                &self.cfg,
+                h,
+                uavs,
+                eds,
+                up,
+                &mut self.rng,
+                &mut self.load,
+                out,
+            ),
+            _ if gain_based => gain_based_with(
+                &self.cfg,
+                h,
+                uavs,
+                eds,
+                up,
+                &mut self.load,
+                out,
+                ranking,
+                gain_db,
+            ),
+            // The fixed scheme after t = 0, with the same gateways up: A[t] = A[0].
+            _ => {}
+        }
+    }
+
+    /// Whether step `t` runs Algorithm 1 on gains: the gain scheme always, the fixed scheme at
+    /// t = 0 and after a gateway came or went.
+    fn computes_gain_based(&self, t: usize) -> bool {
+        match self.cfg.scheme {
+            AssociationScheme::Gain => true,
+            AssociationScheme::Fixed => t == 0 || self.up_changed,
+            AssociationScheme::Random => false,
         }
     }
 }
@@ -394,8 +567,9 @@ mod tests {
     fn a_lost_gateways_eds_go_to_the_uavs_that_remain() {
         let sc = Scenario::default();
         let m = crate::Model::new(sc.clone()).unwrap();
-        let env = crate::Env::new(std::sync::Arc::new(m.clone()), 0);
-        let (g, pos) = (env.gains(), env.positions());
+        let mut env = crate::Env::new(std::sync::Arc::new(m.clone()), 0);
+        let g = &env.gains().clone();
+        let pos = env.positions();
         let mut a = Associator::new(&sc, 0);
         let mut all = vec![0; m.n_eds()];
         a.assign(0, g, pos, &m.eds, &mut all).unwrap();

@@ -7,6 +7,8 @@
 
 use std::sync::Arc;
 
+use rayon::prelude::*;
+
 use crate::action::Action;
 use crate::env::{Env, EpisodeSummary, Model};
 use crate::error::ModelError;
@@ -43,6 +45,8 @@ pub struct BatchEnv {
     pub finals: Vec<EpisodeSummary>,
     /// Number of episodes each environment has finished.
     pub episodes_done: Vec<u64>,
+    /// The threads stepping the environments (`None`: the caller's).
+    pool: Option<Arc<rayon::ThreadPool>>,
 }
 
 impl BatchEnv {
@@ -72,6 +76,7 @@ impl BatchEnv {
             d_cs_m: vec![0.0; n * u],
             finals: vec![EpisodeSummary::default(); n],
             episodes_done: vec![0; n],
+            pool: None,
             model,
         };
         b.write_all();
@@ -187,33 +192,144 @@ impl BatchEnv {
         self.step_prepared()
     }
 
+    /// Steps the environments on `threads` threads (1: on the caller's; see
+    /// [`BatchEnv::set_threads`]); every environment is independent, so the results are the
+    /// same bit for bit on any number of threads.
     fn step_prepared(&mut self) -> Result<(), ModelError> {
-        let u = self.model.n_uavs();
-        for i in 0..self.envs.len() {
-            let m = self.envs[i].step(&self.actions[i * u..(i + 1) * u])?;
-            let r = i * u..(i + 1) * u;
-            for (k, j) in r.clone().enumerate() {
-                self.reward[j] = m.reward[k] as f32;
+        let (u, od, sd) = (
+            self.model.n_uavs(),
+            self.model.obs.dim(),
+            self.model.state.dim(),
+        );
+        let mut actions = self.actions.chunks(u);
+        let mut obs = self.obs.chunks_mut(u * od);
+        let mut state = self.state.chunks_mut(sd.max(1));
+        let mut reward = self.reward.chunks_mut(u);
+        let mut rate_bps = self.rate_bps.chunks_mut(u);
+        let mut ed_power_w = self.ed_power_w.chunks_mut(u);
+        let mut ed_tx_power_w = self.ed_tx_power_w.chunks_mut(u);
+        let mut associated = self.associated.chunks_mut(u);
+        let mut decoded = self.decoded.chunks_mut(u);
+        let mut p_prop_w = self.p_prop_w.chunks_mut(u);
+        let mut collision = self.collision.chunks_mut(u);
+        let mut d_cs_m = self.d_cs_m.chunks_mut(u);
+        let mut team_reward = self.team_reward.iter_mut();
+        let mut done = self.done.iter_mut();
+        let mut ee_sys = self.ee_sys.iter_mut();
+        let mut ee_global = self.ee_global.iter_mut();
+        let mut finals = self.finals.iter_mut();
+        let mut episodes_done = self.episodes_done.iter_mut();
+        // Every buffer holds exactly one chunk per environment (sized in `new`).
+        let mut slots: Vec<Slot<'_>> = self
+            .envs
+            .iter_mut()
+            .map(|env| Slot {
+                env,
+                actions: actions.next().expect("one chunk per environment"),
+                obs: obs.next().expect("one chunk per environment"),
+                state: state.next().expect("one chunk per environment"),
+                reward: reward.next().expect("one chunk per environment"),
+                rate_bps: rate_bps.next().expect("one chunk per environment"),
+                ed_power_w: ed_power_w.next().expect("one chunk per environment"),
+                ed_tx_power_w: ed_tx_power_w.next().expect("one chunk per environment"),
+                associated: associated.next().expect("one chunk per environment"),
+                decoded: decoded.next().expect("one chunk per environment"),
+                p_prop_w: p_prop_w.next().expect("one chunk per environment"),
+                collision: collision.next().expect("one chunk per environment"),
+                d_cs_m: d_cs_m.next().expect("one chunk per environment"),
+                team_reward: team_reward.next().expect("one per environment"),
+                done: done.next().expect("one per environment"),
+                ee_sys: ee_sys.next().expect("one per environment"),
+                ee_global: ee_global.next().expect("one per environment"),
+                finals: finals.next().expect("one per environment"),
+                episodes_done: episodes_done.next().expect("one per environment"),
+            })
+            .collect();
+        match &self.pool {
+            Some(pool) if slots.len() > 1 => {
+                pool.install(|| slots.par_iter_mut().try_for_each(Slot::step))
             }
-            self.team_reward[i] = m.team_reward as f32;
-            self.done[i] = m.done;
-            self.ee_sys[i] = m.ee_sys;
-            self.ee_global[i] = m.ee_global;
-            self.rate_bps[r.clone()].copy_from_slice(&m.links.rate_bps);
-            self.ed_power_w[r.clone()].copy_from_slice(&m.links.ed_power_w);
-            self.ed_tx_power_w[r.clone()].copy_from_slice(&m.links.ed_tx_power_w);
-            self.associated[r.clone()].copy_from_slice(&m.links.associated);
-            self.decoded[r.clone()].copy_from_slice(&m.links.decoded);
-            self.p_prop_w[r.clone()].copy_from_slice(&m.p_prop_w);
-            self.collision[r.clone()].copy_from_slice(&m.collision);
-            self.d_cs_m[r].copy_from_slice(&m.d_cs_m);
-            if m.done {
-                self.finals[i] = self.envs[i].summary();
-                self.episodes_done[i] += 1;
-                self.envs[i].reset();
-            }
-            self.write_obs_state(i);
+            _ => slots.iter_mut().try_for_each(Slot::step),
         }
+    }
+
+    /// Steps the environments on `threads` threads from now on (a pool of its own; 1, the
+    /// default, steps them on the caller's thread). Refuses 0 or a pool that cannot start.
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), ModelError> {
+        self.pool = match threads {
+            0 => {
+                return Err(ModelError::Threads(
+                    "the number of threads must be at least 1".into(),
+                ))
+            }
+            1 => None,
+            n => Some(Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .thread_name(|i| format!("glo-batch-{i}"))
+                    .build()
+                    .map_err(|e| ModelError::Threads(e.to_string()))?,
+            )),
+        };
+        Ok(())
+    }
+
+    /// The number of threads the environments are stepped on.
+    pub fn threads(&self) -> usize {
+        self.pool.as_ref().map_or(1, |p| p.current_num_threads())
+    }
+}
+
+/// One environment of a batch and its part of every buffer.
+struct Slot<'a> {
+    env: &'a mut Env,
+    actions: &'a [Action],
+    obs: &'a mut [f32],
+    state: &'a mut [f32],
+    reward: &'a mut [f32],
+    rate_bps: &'a mut [f64],
+    ed_power_w: &'a mut [f64],
+    ed_tx_power_w: &'a mut [f64],
+    associated: &'a mut [u32],
+    decoded: &'a mut [u32],
+    p_prop_w: &'a mut [f64],
+    collision: &'a mut [bool],
+    d_cs_m: &'a mut [f64],
+    team_reward: &'a mut f32,
+    done: &'a mut bool,
+    ee_sys: &'a mut f64,
+    ee_global: &'a mut f64,
+    finals: &'a mut EpisodeSummary,
+    episodes_done: &'a mut u64,
+}
+
+impl Slot<'_> {
+    /// Steps the environment, copies the step's figures out, resets it when its episode ended
+    /// (keeping the summary), and writes its next observations and state.
+    fn step(&mut self) -> Result<(), ModelError> {
+        let m = self.env.step(self.actions)?;
+        for (r, &x) in self.reward.iter_mut().zip(&m.reward) {
+            *r = x as f32;
+        }
+        *self.team_reward = m.team_reward as f32;
+        *self.done = m.done;
+        *self.ee_sys = m.ee_sys;
+        *self.ee_global = m.ee_global;
+        self.rate_bps.copy_from_slice(&m.links.rate_bps);
+        self.ed_power_w.copy_from_slice(&m.links.ed_power_w);
+        self.ed_tx_power_w.copy_from_slice(&m.links.ed_tx_power_w);
+        self.associated.copy_from_slice(&m.links.associated);
+        self.decoded.copy_from_slice(&m.links.decoded);
+        self.p_prop_w.copy_from_slice(&m.p_prop_w);
+        self.collision.copy_from_slice(&m.collision);
+        self.d_cs_m.copy_from_slice(&m.d_cs_m);
+        if m.done {
+            *self.finals = self.env.summary();
+            *self.episodes_done += 1;
+            self.env.reset();
+        }
+        self.env.write_observations(self.obs);
+        self.env.write_state(self.state);
         Ok(())
     }
 }

@@ -93,6 +93,13 @@ pub fn gain_from_path_loss(path_loss_db: f64) -> f64 {
     db_to_linear(-path_loss_db)
 }
 
+/// G_{u,v} in dB of a UAV at `uav` and an ED at `ed`: minus the path loss of eq. 10 (what every
+/// entry of the gain matrix holds, however it is computed).
+#[inline]
+pub fn gain_db(pl: &PathLoss<'_>, uav: &Vector2<f64>, ed: &Vector2<f64>) -> f64 {
+    -pl.db((uav - ed).norm_squared())
+}
+
 /// The gain matrix G[t] (Sec. VI-A), row-major U x V, held in dB (that is, -L^G2A): the
 /// association compares gains, observations and the state use dB, and only the links of
 /// associated EDs need the linear value (`get`), so the model converts just those.
@@ -157,8 +164,8 @@ impl GainMatrix {
         let pl = PathLoss::new(cfg, altitude_m);
         for (u, q) in uavs.iter().enumerate() {
             let row = u * self.n_eds;
-            for (v, g) in eds.iter().enumerate() {
-                self.db[row + v] = -pl.db((q - g).norm_squared());
+            for (slot, g) in self.db[row..row + self.n_eds].iter_mut().zip(eds) {
+                *slot = gain_db(&pl, q, g);
             }
         }
     }
@@ -178,5 +185,102 @@ impl GainMatrix {
     #[inline]
     pub fn get_db(&self, u: usize, v: usize) -> f64 {
         self.db[u * self.n_eds + v]
+    }
+}
+
+/// Whether the computed G_{u,v} falls strictly with the UAV-ED distance whatever the
+/// positions, so that Algorithm 1 may rank UAVs by distance and compute gains only to break
+/// near ties: eq. 10 on the 3-D distance (its log term grows strictly with it) and a LoS term
+/// that does not fall with it ((eta_NLoS - eta_LoS) vartheta lambda >= 0, eq. 8), at an
+/// altitude >= 0.
+pub fn gain_falls_with_distance(cfg: &ChannelCfg, altitude_m: f64) -> bool {
+    cfg.path_loss_distance == DistanceKind::ThreeD
+        && altitude_m >= 0.0
+        && (cfg.eta_nlos_db - cfg.eta_los_db) * cfg.los_vartheta * cfg.los_lambda >= 0.0
+}
+
+/// The gain matrix G[t] of a moving fleet, computed entry by entry when an entry is asked for
+/// and kept until its UAV moves: the model's step computes only the gains it uses, and a
+/// hovering UAV's gains are computed once. Every entry is `gain_db` of its UAV's position, so
+/// the matrix is the same bit for bit however its entries were reached.
+#[derive(Debug, Clone)]
+pub struct LazyGains {
+    matrix: GainMatrix,
+    /// Entry (u, v) is known when `stamp[u V + v] == generation[u]`.
+    stamp: Vec<u32>,
+    generation: Vec<u32>,
+    /// Where each UAV was when its known entries were computed.
+    at: Vec<Vector2<f64>>,
+    known: Vec<usize>,
+}
+
+impl LazyGains {
+    /// An empty matrix for `n_uavs` x `n_eds` (nothing known until `move_to`).
+    pub fn new(n_uavs: usize, n_eds: usize) -> Self {
+        LazyGains {
+            matrix: GainMatrix::new(n_uavs, n_eds),
+            stamp: vec![0; n_uavs * n_eds],
+            generation: vec![1; n_uavs],
+            at: vec![Vector2::new(f64::NAN, f64::NAN); n_uavs],
+            known: vec![0; n_uavs],
+        }
+    }
+
+    /// Puts the UAVs at `uavs`: forgets the entries of every UAV that moved.
+    pub fn move_to(&mut self, uavs: &[Vector2<f64>]) {
+        let n = self.matrix.n_eds;
+        for (u, q) in uavs.iter().enumerate() {
+            if *q != self.at[u] {
+                self.at[u] = *q;
+                self.known[u] = 0;
+                self.generation[u] = self.generation[u].wrapping_add(1);
+                if self.generation[u] == 0 {
+                    // After 2^32 moves: clear the row's stamps rather than reuse one.
+                    self.stamp[u * n..(u + 1) * n].fill(0);
+                    self.generation[u] = 1;
+                }
+            }
+        }
+    }
+
+    /// G_{u,v} in dB (eq. 10), computed now if it is not known.
+    #[inline]
+    pub fn get_db(&mut self, pl: &PathLoss<'_>, eds: &[Vector2<f64>], u: usize, v: usize) -> f64 {
+        let k = u * self.matrix.n_eds + v;
+        if self.stamp[k] != self.generation[u] {
+            self.matrix.db[k] = gain_db(pl, &self.at[u], &eds[v]);
+            self.stamp[k] = self.generation[u];
+            self.known[u] += 1;
+        }
+        self.matrix.db[k]
+    }
+
+    /// G_{u,v} in dB if it is known.
+    #[inline]
+    pub fn known_db(&self, u: usize, v: usize) -> Option<f64> {
+        let k = u * self.matrix.n_eds + v;
+        (self.stamp[k] == self.generation[u]).then(|| self.matrix.db[k])
+    }
+
+    /// The whole matrix, computing every entry not known.
+    pub fn complete(&mut self, pl: &PathLoss<'_>, eds: &[Vector2<f64>]) -> &GainMatrix {
+        for u in 0..self.matrix.n_uavs {
+            if self.known[u] < self.matrix.n_eds {
+                for v in 0..self.matrix.n_eds {
+                    self.get_db(pl, eds, u, v);
+                }
+            }
+        }
+        &self.matrix
+    }
+
+    /// The matrix as it is: only the known entries are G[t] (the caller knows which).
+    pub fn partial(&self) -> &GainMatrix {
+        &self.matrix
+    }
+
+    /// How many entries are known.
+    pub fn known(&self) -> usize {
+        self.known.iter().sum()
     }
 }

@@ -14,8 +14,9 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::action::{Action, ActionSpace};
+use crate::association::Ranking;
 use crate::association::{Associator, UNASSOCIATED};
-use crate::channel::GainMatrix;
+use crate::channel::{self, GainMatrix, LazyGains, PathLoss};
 use crate::config::{sf_index, tp_index, AssociationScheme, EeObjective, Scenario};
 use crate::energy;
 use crate::error::{ConfigError, ModelError};
@@ -47,6 +48,9 @@ pub struct Model {
     /// Index of the ablation's fixed SF and TP in the action tables.
     pub fixed_sf_idx: usize,
     pub fixed_tp_idx: usize,
+    /// How Algorithm 1 ranks the UAVs of an ED in the step (by distance where the channel
+    /// makes the gain fall with it: `channel::gain_falls_with_distance`).
+    pub ranking: Ranking,
 }
 
 /// ED positions: the configured ones, else uniform in the area from the scenario seed (reading 13).
@@ -134,6 +138,13 @@ impl Model {
                 ),
             fixed_sf_idx,
             fixed_tp_idx,
+            ranking: if crate::channel::gain_falls_with_distance(&sc.channel, sc.uav.altitude_m) {
+                Ranking::Distance {
+                    altitude_m: sc.uav.altitude_m,
+                }
+            } else {
+                Ranking::Gains
+            },
             scenario,
         })
     }
@@ -423,7 +434,11 @@ pub struct Env {
     t: usize,
     pos: Vec<Vector2<f64>>,
     p_prop: Vec<f64>,
-    gains: GainMatrix,
+    /// G[t], entry by entry as the step needs them (the rest on demand).
+    gains: LazyGains,
+    /// Scratch of `write_observations`: the associated EDs grouped by UAV.
+    cells: Vec<usize>,
+    cells_start: Vec<usize>,
     assoc: Vec<i32>,
     assoc_used: Vec<i32>,
     associator: Associator,
@@ -443,7 +458,9 @@ impl Env {
             t: 0,
             pos: model.starts.clone(),
             p_prop: vec![0.0; u],
-            gains: GainMatrix::new(u, v),
+            gains: LazyGains::new(u, v),
+            cells: Vec::new(),
+            cells_start: Vec::new(),
             assoc: vec![UNASSOCIATED; v],
             assoc_used: vec![UNASSOCIATED; v],
             associator: Associator::new(&model.scenario, env_index),
@@ -487,14 +504,37 @@ impl Env {
         self.update_channel();
     }
 
-    /// G[t] and A[t] at the current positions (eqs. 8-10 and the gain matrix of Sec. VI-A, Algorithm 1 or its ablations).
+    /// G[t] and A[t] at the current positions (eqs. 8-10 and the gain matrix of Sec. VI-A,
+    /// Algorithm 1 or its ablations). Only the gains Algorithm 1 compares and those of the
+    /// associated EDs are computed here (a UAV that did not move keeps its gains); the rest of
+    /// the matrix when asked for (`gains`, `gain_db`, `write_state`), with the same function,
+    /// so every entry is the same bit for bit however it was reached.
     fn update_channel(&mut self) {
+        let m = Arc::clone(&self.model);
+        let pl = PathLoss::new(&m.scenario.channel, m.scenario.uav.altitude_m);
+        self.gains.move_to(&self.pos);
+        let gains = &mut self.gains;
+        self.associator.assign_with(
+            self.t,
+            &self.pos,
+            &m.eds,
+            &mut self.assoc,
+            m.ranking,
+            |u, v| gains.get_db(&pl, &m.eds, u, v),
+        );
+        self.ensure_associated_gains();
+    }
+
+    /// Computes the gains of the associated EDs, which the links, the observations and the
+    /// gateways read from the matrix.
+    fn ensure_associated_gains(&mut self) {
         let m = &*self.model;
-        let h = m.scenario.uav.altitude_m;
-        self.gains.fill(&m.scenario.channel, h, &self.pos, &m.eds);
-        self.associator
-            .assign(self.t, &self.gains, &self.pos, &m.eds, &mut self.assoc)
-            .expect("the model's own gains are finite and positive");
+        let pl = PathLoss::new(&m.scenario.channel, m.scenario.uav.altitude_m);
+        for (v, &a) in self.assoc.iter().enumerate() {
+            if a >= 0 {
+                self.gains.get_db(&pl, &m.eds, a as usize, v);
+            }
+        }
     }
 
     /// Steps the episode with one action per UAV; returns what the step produced.
@@ -535,7 +575,7 @@ impl Env {
         // 1. Links of step t (eqs. 18-22).
         last.links.compute(
             &m.link,
-            &self.gains,
+            self.gains.partial(),
             &self.assoc,
             &last.sf_idx,
             &last.tp_idx,
@@ -645,6 +685,7 @@ impl Env {
             });
         }
         self.assoc.copy_from_slice(uav_of_ed);
+        self.ensure_associated_gains();
         Ok(())
     }
 
@@ -653,13 +694,31 @@ impl Env {
         let m = &*self.model;
         let d = m.obs.dim();
         debug_assert_eq!(out.len(), d * m.n_uavs());
+        // Each UAV's associated EDs in index order, grouped in one pass (counting sort).
+        let (start, by_uav) = (&mut self.cells_start, &mut self.cells);
+        start.clear();
+        start.resize(m.n_uavs() + 1, 0);
+        for &a in &self.assoc {
+            if a >= 0 {
+                start[a as usize + 1] += 1;
+            }
+        }
+        for u in 0..m.n_uavs() {
+            start[u + 1] += start[u];
+        }
+        by_uav.resize(start[m.n_uavs()], 0);
+        let mut next = start.clone();
+        for (v, &a) in self.assoc.iter().enumerate() {
+            if a >= 0 {
+                by_uav[next[a as usize]] = v;
+                next[a as usize] += 1;
+            }
+        }
         for (u, chunk) in out.chunks_exact_mut(d).enumerate() {
-            let (assoc, gains, eds) = (&self.assoc, &self.gains, &m.eds);
-            let mine = assoc
+            let (gains, eds) = (self.gains.partial(), &m.eds);
+            let mine = self.cells[self.cells_start[u]..self.cells_start[u + 1]]
                 .iter()
-                .enumerate()
-                .filter(move |&(_, &a)| a == u as i32)
-                .map(move |(v, _)| (eds[v], gains.get_db(u, v)));
+                .map(move |&v| (eds[v], gains.get_db(u, v)));
             let others = self
                 .pos
                 .iter()
@@ -686,22 +745,25 @@ impl Env {
         out
     }
 
-    /// Writes the global state s[t] into `out`.
-    pub fn write_state(&self, out: &mut [f32]) {
-        let m = &*self.model;
+    /// Completes G[t] (kept for the UAVs that do not move) and writes the global state s[t]
+    /// into `out`.
+    pub fn write_state(&mut self, out: &mut [f32]) {
+        let m = Arc::clone(&self.model);
+        let pl = PathLoss::new(&m.scenario.channel, m.scenario.uav.altitude_m);
+        let gains = self.gains.complete(&pl, &m.eds);
         m.state.write(
             &m.obs,
             out,
             &self.pos,
             &m.eds,
             &self.p_prop,
-            &self.gains.db,
+            |u, v| gains.get_db(u, v),
             self.t,
         );
     }
 
     /// The global state s[t] as a vector.
-    pub fn state(&self) -> Vec<f32> {
+    pub fn state(&mut self) -> Vec<f32> {
         let mut out = vec![0.0; self.model.state.dim()];
         self.write_state(&mut out);
         out
@@ -732,9 +794,26 @@ impl Env {
     pub fn propulsion_power(&self) -> &[f64] {
         &self.p_prop
     }
-    /// G[t].
-    pub fn gains(&self) -> &GainMatrix {
-        &self.gains
+    /// G[t], the whole matrix (computing the entries the step did not need).
+    pub fn gains(&mut self) -> &GainMatrix {
+        let m = &*self.model;
+        let pl = PathLoss::new(&m.scenario.channel, m.scenario.uav.altitude_m);
+        self.gains.complete(&pl, &m.eds)
+    }
+
+    /// How many entries of G[t] are computed (in the matrix): the rest are computed when
+    /// asked for.
+    pub fn gains_computed(&self) -> usize {
+        self.gains.known()
+    }
+
+    /// G_{u,v}[t] in dB (eq. 10), from the matrix where it is computed, else computed now.
+    pub fn gain_db(&self, u: usize, v: usize) -> f64 {
+        self.gains.known_db(u, v).unwrap_or_else(|| {
+            let m = &*self.model;
+            let pl = PathLoss::new(&m.scenario.channel, m.scenario.uav.altitude_m);
+            channel::gain_db(&pl, &self.pos[u], &m.eds[v])
+        })
     }
     /// A[t]: the UAV of each ED, -1 for none.
     pub fn association(&self) -> &[i32] {

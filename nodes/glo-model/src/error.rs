@@ -90,4 +90,6 @@ pub enum ModelError {
     EpisodeOver(usize),
     #[error("ED {ed} is associated with UAV {uav}, but there are only {n_uavs} UAVs")]
     BadAssociation { ed: usize, uav: i64, n_uavs: usize },
+    #[error("batch threads: {0}")]
+    Threads(String),
 }

@@ -329,10 +329,13 @@ impl ObservationLayout {
         let c = self.ed_map_cell_m;
         let half = n as f64 * c / 2.0;
         let w = 1.0 / self.ed_slots.max(1) as f32;
+        let cells = n as f64;
         for g in ed_layout {
-            let fx = ((g.x - pos.x + half) / c).floor();
-            let fy = ((g.y - pos.y + half) / c).floor();
-            if fx >= 0.0 && fy >= 0.0 && fx < n as f64 && fy < n as f64 {
+            // Cell (floor(fx), floor(fy)); for fx >= 0, floor(fx) < n exactly when fx < n,
+            // and the cast truncates as floor does (no libm call per ED).
+            let fx = (g.x - pos.x + half) / c;
+            let fy = (g.y - pos.y + half) / c;
+            if fx >= 0.0 && fy >= 0.0 && fx < cells && fy < cells {
                 out[fy as usize * n + fx as usize] += w;
             }
         }
@@ -375,7 +378,8 @@ impl StateLayout {
     }
 
     /// Writes s[t]: all UAV positions, all ED positions, all propulsion powers, the gain matrix
-    /// (normalised dB, row-major U x V), the CS and t / T, normalised as in `ObservationLayout`.
+    /// (normalised dB, row-major U x V, G_{u,v} in dB from `gain_db(u, v)`), the CS and t / T,
+    /// normalised as in `ObservationLayout`.
     #[allow(clippy::too_many_arguments)]
     pub fn write(
         &self,
@@ -384,7 +388,7 @@ impl StateLayout {
         uavs: &[Vector2<f64>],
         eds: &[Vector2<f64>],
         p_prop_w: &[f64],
-        gains_db: &[f64],
+        gain_db: impl Fn(usize, usize) -> f64,
         t: usize,
     ) {
         debug_assert_eq!(out.len(), self.dim());
@@ -398,9 +402,11 @@ impl StateLayout {
             out[i] = (p / obs.p_max_w) as f32;
             i += 1;
         }
-        for &g in gains_db {
-            out[i] = obs.norm_gain_db(g);
-            i += 1;
+        for u in 0..self.n_uavs {
+            for v in 0..self.n_eds {
+                out[i] = obs.norm_gain_db(gain_db(u, v));
+                i += 1;
+            }
         }
         out[i] = obs.norm_x(obs.cs[0]);
         out[i + 1] = obs.norm_y(obs.cs[1]);

@@ -7,6 +7,8 @@ use std::f64::consts::PI;
 use nalgebra::Vector2;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use rstar::primitives::GeomWithData;
+use rstar::RTree;
 
 use crate::action::Action;
 use crate::config::DistanceKind;
@@ -54,6 +56,29 @@ pub fn builtin_agent(
     match kind {
         BuiltinPolicy::Random => Box::new(RandomAgent::new(model, env_index, uav)),
         BuiltinPolicy::Heuristic => Box::new(HeuristicAgent::new(model, uav)),
+    }
+}
+
+/// The agents of a built-in policy for every UAV of environment `env_index` (the heuristic's
+/// plan computed once for all of them).
+pub fn builtin_agents(
+    kind: BuiltinPolicy,
+    model: &Model,
+    env_index: u64,
+) -> Vec<Box<dyn AgentPolicy>> {
+    let n = model.n_uavs();
+    match kind {
+        BuiltinPolicy::Random => (0..n)
+            .map(|u| Box::new(RandomAgent::new(model, env_index, u)) as Box<dyn AgentPolicy>)
+            .collect(),
+        BuiltinPolicy::Heuristic => {
+            let plan = HeuristicPlan::new(model);
+            (0..n)
+                .map(|u| {
+                    Box::new(HeuristicAgent::with_plan(model, &plan, u)) as Box<dyn AgentPolicy>
+                })
+                .collect()
+        }
     }
 }
 
@@ -107,6 +132,54 @@ impl AgentPolicy for RandomAgent {
 
 /// The plan every heuristic agent computes alike from the static scenario: where each UAV
 /// hovers, when it leaves, and where near the CS it ends.
+/// An ED in the heuristic's spatial index: its position and index.
+type EdPoint = GeomWithData<[f64; 2], usize>;
+
+fn ed_point(eds: &[Vector2<f64>], v: usize) -> EdPoint {
+    GeomWithData::new([eds[v].x, eds[v].y], v)
+}
+
+/// An R*-tree of the EDs, for nearest-first searches.
+fn ed_tree(eds: &[Vector2<f64>]) -> RTree<EdPoint> {
+    RTree::bulk_load((0..eds.len()).map(|v| ed_point(eds, v)).collect())
+}
+
+/// The (at most) `k` EDs of `tree` nearest to `p` within the horizontal `radius`, as
+/// (distance, index), nearest first and ties by index: exactly what sorting a scan of them by
+/// distance gives, distances computed as `(ed - p).norm()`. The tree only proposes candidates,
+/// nearest first; candidates within a relative 1e-9 of the k-th are all taken, so that a
+/// rounding difference in the tree's squared distances cannot change the set.
+fn nearest_unclaimed(
+    tree: &RTree<EdPoint>,
+    eds: &[Vector2<f64>],
+    p: &Vector2<f64>,
+    radius: f64,
+    k: usize,
+    out: &mut Vec<(f64, usize)>,
+) {
+    out.clear();
+    if k == 0 {
+        return;
+    }
+    let stop_2 = radius * radius * (1.0 + 1e-9);
+    let mut kth_2 = f64::INFINITY;
+    for (ed, d_2) in tree.nearest_neighbor_iter_with_distance_2(&[p.x, p.y]) {
+        if d_2 > stop_2 || d_2 > kth_2 * (1.0 + 1e-9) {
+            break;
+        }
+        let v = ed.data;
+        let d = (eds[v] - p).norm();
+        if d <= radius {
+            out.push((d, v));
+            if out.len() == k {
+                kth_2 = d_2;
+            }
+        }
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    out.truncate(k);
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct HeuristicPlan {
     pub hover: Vec<Vector2<f64>>,
@@ -142,14 +215,16 @@ impl HeuristicPlan {
         let total_s = sc.time.t_total_s;
         // For the time budget: the end points seen from the starts (the model's own).
         let home = &model.home;
-        let mut claimed = vec![false; model.n_eds()];
+        // The unclaimed EDs, for the nearest-first searches.
+        let mut unclaimed = ed_tree(&model.eds);
+        let quota = sc.association.quota;
+        let mut near: Vec<(f64, usize)> = Vec::with_capacity(quota);
         let grid = 40usize;
         let mut hover = Vec::with_capacity(n);
         let mut leave_at = Vec::with_capacity(n);
         for u in 0..n {
             let s = model.starts[u];
             let mut best: Option<(usize, f64, Vector2<f64>)> = None;
-            let mut near: Vec<(f64, usize)> = Vec::new();
             for i in 0..=grid {
                 for j in 0..=grid {
                     let p = Vector2::new(
@@ -169,15 +244,7 @@ impl HeuristicPlan {
                     if flight + 10.0 * model.mobility.dt_s > total_s {
                         continue;
                     }
-                    near.clear();
-                    for (v, g) in model.eds.iter().enumerate() {
-                        let d = (g - p).norm();
-                        if !claimed[v] && d <= radius {
-                            near.push((d, v));
-                        }
-                    }
-                    near.sort_by(|a, b| a.0.total_cmp(&b.0));
-                    near.truncate(sc.association.quota);
+                    nearest_unclaimed(&unclaimed, &model.eds, &p, radius, quota, &mut near);
                     let count = near.len();
                     let cost = near.iter().map(|x| x.0).sum::<f64>() + 1e-3 * (cs - p).norm();
                     let better = match &best {
@@ -190,16 +257,9 @@ impl HeuristicPlan {
                 }
             }
             let p = best.map_or(s, |b| b.2);
-            let mut mine: Vec<(f64, usize)> = model
-                .eds
-                .iter()
-                .enumerate()
-                .filter(|(v, g)| !claimed[*v] && (*g - p).norm() <= radius)
-                .map(|(v, g)| ((g - p).norm(), v))
-                .collect();
-            mine.sort_by(|a, b| a.0.total_cmp(&b.0));
-            for &(_, v) in mine.iter().take(sc.association.quota) {
-                claimed[v] = true;
+            nearest_unclaimed(&unclaimed, &model.eds, &p, radius, quota, &mut near);
+            for &(_, v) in &near {
+                unclaimed.remove(&ed_point(&model.eds, v));
             }
             hover.push(p);
         }
@@ -239,7 +299,11 @@ pub struct HeuristicAgent {
 impl HeuristicAgent {
     /// The heuristic agent of UAV `uav`.
     pub fn new(model: &Model, uav: usize) -> Self {
-        let plan = HeuristicPlan::new(model);
+        Self::with_plan(model, &HeuristicPlan::new(model), uav)
+    }
+
+    /// The agent of UAV `uav` following `plan` (the plan of `model`).
+    pub fn with_plan(model: &Model, plan: &HeuristicPlan, uav: usize) -> Self {
         let sc = &model.scenario;
         HeuristicAgent {
             uav,
@@ -303,6 +367,69 @@ impl AgentPolicy for HeuristicAgent {
             speed,
             sf,
             tp,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The scan the spatial index replaces: every unclaimed ED within `radius`, sorted by
+    /// distance (stable: ties by index), the first `k`.
+    fn scan(
+        eds: &[Vector2<f64>],
+        claimed: &[bool],
+        p: &Vector2<f64>,
+        radius: f64,
+        k: usize,
+    ) -> Vec<(f64, usize)> {
+        let mut near: Vec<(f64, usize)> = eds
+            .iter()
+            .enumerate()
+            .filter(|(v, g)| !claimed[*v] && (*g - p).norm() <= radius)
+            .map(|(v, g)| ((g - p).norm(), v))
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0));
+        near.truncate(k);
+        near
+    }
+
+    proptest! {
+        /// EDs on a coarse lattice (so that many distances tie exactly, some EDs coincide),
+        /// claimed in random order: the index gives the scan's (distance, index) list, bit for
+        /// bit, at lattice and off-lattice points, for radii at and around lattice distances.
+        #[test]
+        fn nearest_unclaimed_equals_the_scan(
+            cells in prop::collection::vec((0u32..12, 0u32..12), 0..150),
+            queries in prop::collection::vec((0u32..48, 0u32..48, 0u32..40), 1..20),
+            k in 0usize..20,
+            claim_every in 1usize..5,
+        ) {
+            let eds: Vec<Vector2<f64>> = cells
+                .iter()
+                .map(|&(i, j)| Vector2::new(f64::from(i) * 25.0, f64::from(j) * 25.0))
+                .collect();
+            let mut tree = ed_tree(&eds);
+            let mut claimed = vec![false; eds.len()];
+            let mut out = Vec::new();
+            for (n, &(x, y, r)) in queries.iter().enumerate() {
+                let p = Vector2::new(f64::from(x) * 6.25, f64::from(y) * 6.25);
+                let radius = f64::from(r) * 12.5;
+                nearest_unclaimed(&tree, &eds, &p, radius, k, &mut out);
+                let want = scan(&eds, &claimed, &p, radius, k);
+                let bits = |l: &[(f64, usize)]| -> Vec<(u64, usize)> {
+                    l.iter().map(|&(d, v)| (d.to_bits(), v)).collect()
+                };
+                prop_assert_eq!(bits(&out), bits(&want), "query {} at {:?} r {}", n, p, radius);
+                if n % claim_every == 0 {
+                    for &(_, v) in &want {
+                        claimed[v] = true;
+                        tree.remove(&ed_point(&eds, v));
+                    }
+                }
+            }
         }
     }
 }

@@ -598,11 +598,12 @@ proptest! {
                 let n = before.iter().filter(|&&x| x == u as i32).count();
                 prop_assert_eq!(last.links.associated[u] as usize, n, "UAV {} link count", u);
             }
+            let g = env.gains().clone();
             let assoc = env.association();
             match cfg.scheme {
                 AssociationScheme::Gain => {
                     check_structure(cfg, h, env.positions(), &m.eds, assoc, None)?;
-                    check_gain_replay(cfg, h, env.gains(), env.positions(), &m.eds, assoc)?;
+                    check_gain_replay(cfg, h, &g, env.positions(), &m.eds, assoc)?;
                 }
                 AssociationScheme::Random => {
                     check_structure(cfg, h, env.positions(), &m.eds, assoc, None)?;
@@ -736,6 +737,106 @@ proptest! {
             let c = Model::new(sc).unwrap();
             prop_assert_ne!(&a.eds, &c.eds, "seeds {} and {} place the EDs alike", p.seed, other_seed);
             prop_assert!(a.eds.iter().zip(&c.eds).all(|(x, y)| x != y));
+        }
+    }
+
+    /// Algorithm 1 ranking by distance (what the step does under the default channel) gives
+    /// the assignment of ranking by the full gain matrix, on lattices where many UAVs are at
+    /// exactly the same distance from an ED (ties broken by gain, then index) and with UAVs
+    /// nudged by a relative 1e-12 (near ties inside the margin).
+    #[test]
+    fn alg1_by_distance_equals_by_gains(
+        uav_cells in prop::collection::vec((0u32..9, 0u32..9), 1..12),
+        ed_cells in prop::collection::vec((0u32..9, 0u32..9), 0..120),
+        nudge in prop::collection::vec(any::<bool>(), 12),
+        quota in 1usize..6,
+        r_comm in prop_oneof![Just(500.0f64), 150.0f64..800.0],
+        three_d in any::<bool>(),
+        down in prop::collection::vec(prop::bool::weighted(0.2), 12),
+    ) {
+        let ch = ChannelCfg::default();
+        let h = 150.0;
+        prop_assert!(glo_model::channel::gain_falls_with_distance(&ch, h));
+        let uavs: Vec<P2> = uav_cells
+            .iter()
+            .enumerate()
+            .map(|(k, &(i, j))| {
+                let x = f64::from(i) * 100.0 * if nudge[k] { 1.0 + 1e-12 } else { 1.0 };
+                P2::new(x, f64::from(j) * 100.0)
+            })
+            .collect();
+        let eds: Vec<P2> = ed_cells
+            .iter()
+            .map(|&(i, j)| P2::new(f64::from(i) * 100.0 + 50.0, f64::from(j) * 100.0))
+            .collect();
+        let cfg = AssociationCfg {
+            quota,
+            r_comm_m: r_comm,
+            range_distance: if three_d { DistanceKind::ThreeD } else { DistanceKind::Horizontal },
+            ..AssociationCfg::default()
+        };
+        let up: Vec<bool> = down[..uavs.len()].iter().map(|d| !d).collect();
+        let mut full = GainMatrix::new(uavs.len(), eds.len());
+        full.fill(&ch, h, &uavs, &eds);
+        let (mut load_a, mut out_a) = (vec![0; uavs.len()], vec![0; eds.len()]);
+        association::gain_based_among(&cfg, h, &full, &uavs, &eds, Some(&up), &mut load_a, &mut out_a)
+            .unwrap();
+        let (mut load_b, mut out_b) = (vec![0; uavs.len()], vec![0; eds.len()]);
+        let mut asked = 0usize;
+        association::gain_based_with(
+            &cfg, h, &uavs, &eds, Some(&up), &mut load_b, &mut out_b,
+            association::Ranking::Distance { altitude_m: h },
+            |u, v| { asked += 1; full.get_db(u, v) },
+        );
+        prop_assert_eq!(&out_b, &out_a);
+        prop_assert_eq!(&load_b, &load_a);
+        prop_assert!(asked <= uavs.len() * eds.len());
+    }
+
+    /// The step computes only the gains Algorithm 1 compares and those of associated EDs;
+    /// every entry asked for later (`gain_db`, the state, `gains`) equals the full matrix
+    /// computed at the same positions by `GainMatrix::fill`, bit for bit, at every step, and
+    /// the observations and the state are the same before and after the matrix is completed.
+    #[test]
+    fn lazy_gains_equal_the_full_matrix(
+        p in params_strategy(12),
+        n_v in 0usize..400,
+    ) {
+        let mut p = p;
+        p.eds = n_v;
+        let m = model(&p);
+        let mut r = rng(p.draw_seed);
+        let mut env = Env::new(Arc::clone(&m), 0);
+        let (od, sd) = (m.obs.dim() * m.n_uavs(), m.state.dim());
+        loop {
+            let mut full = GainMatrix::new(m.n_uavs(), m.n_eds());
+            full.fill(&m.scenario.channel, m.scenario.uav.altitude_m, env.positions(), &m.eds);
+            for u in 0..m.n_uavs() {
+                for v in 0..m.n_eds() {
+                    prop_assert_eq!(
+                        env.gain_db(u, v).to_bits(),
+                        full.get_db(u, v).to_bits(),
+                        "t {} G[{},{}]", env.t(), u, v
+                    );
+                }
+            }
+            let (mut obs, mut state) = (vec![0f32; od], vec![0f32; sd]);
+            let mut done = env.clone();
+            done.gains();
+            let (mut obs_full, mut state_full) = (vec![0f32; od], vec![0f32; sd]);
+            env.clone().write_observations(&mut obs);
+            done.write_observations(&mut obs_full);
+            // On a copy: the stepped environment never has its matrix completed, so each step
+            // runs on the entries the step itself computed (and those kept for UAVs at rest).
+            env.clone().write_state(&mut state);
+            done.write_state(&mut state_full);
+            prop_assert_eq!(bits32(&obs), bits32(&obs_full), "t {} observations", env.t());
+            prop_assert_eq!(bits32(&state), bits32(&state_full), "t {} state", env.t());
+            prop_assert_eq!(bits64(&done.gains().db), bits64(&full.db), "t {} gains()", env.t());
+            if env.done() {
+                break;
+            }
+            env.step(&random_actions(&mut r, m.actions.nvec, m.n_uavs())).unwrap();
         }
     }
 
@@ -976,7 +1077,7 @@ fn env_uses_hover_power_and_gain_from_path_loss() {
         assert_eq!(p.to_bits(), hover.to_bits());
     }
     let h = model.scenario.uav.altitude_m;
-    let g = env.gains();
+    let g = env.gains().clone();
     for (u, q) in env.positions().iter().enumerate() {
         for (v, e) in model.eds.iter().enumerate() {
             let want = channel::gain_from_path_loss(channel::path_loss_db(
@@ -1018,4 +1119,47 @@ fn scenario_from_value() {
         .expect_err("unknown key")
         .to_string();
     assert!(err.contains("sede") && err.contains("a card"), "{err}");
+}
+
+/// `BatchEnv` on 2 or 3 threads gives the buffers of 1 thread, bit for bit, across episode
+/// boundaries; 0 threads is refused.
+#[test]
+fn batch_on_threads_equals_one_thread() {
+    let sc = Scenario::default()
+        .with_overrides(&[
+            "uav.count=3",
+            "ed.count=90",
+            "time.steps=7",
+            "time.t_total_s=3.5",
+        ])
+        .unwrap();
+    let m = Arc::new(Model::new(sc).unwrap());
+    let n = 5;
+    let mut r = rng(11);
+    let actions: Vec<Vec<Action>> = (0..20)
+        .map(|_| random_actions(&mut r, m.actions.nvec, n * m.n_uavs()))
+        .collect();
+    let run = |threads: usize| {
+        let mut b = BatchEnv::new(Arc::clone(&m), n);
+        b.set_threads(threads).unwrap();
+        assert_eq!(b.threads(), threads);
+        let mut seen = Vec::new();
+        for a in &actions {
+            b.step(a).unwrap();
+            seen.push((
+                bits32(&b.obs),
+                bits32(&b.state),
+                bits32(&b.reward),
+                bits64(&b.ee_sys),
+                b.done.clone(),
+                format!("{:?}", b.finals),
+            ));
+        }
+        seen
+    };
+    let one = run(1);
+    assert_eq!(run(2), one);
+    assert_eq!(run(3), one);
+    let mut b = BatchEnv::new(Arc::clone(&m), n);
+    assert!(b.set_threads(0).is_err());
 }

@@ -148,7 +148,8 @@ proptest! {
         let mut node = Associator::new(&m.scenario, 0);
         let mut out = vec![UNASSOCIATED; v];
         loop {
-            node.assign(env.t(), env.gains(), env.positions(), &m.eds, &mut out).unwrap();
+            let g = env.gains().clone();
+            node.assign(env.t(), &g, env.positions(), &m.eds, &mut out).unwrap();
             prop_assert_eq!(&out[..], env.association(), "step {}", env.t());
             if env.done() {
                 break;

@@ -534,10 +534,7 @@ mod tests {
                 .iter()
                 .map(|&v| wire::point(&m.eds[v as usize], 0.0))
                 .collect(),
-            gain_db: ids
-                .iter()
-                .map(|&v| env.gains().get_db(u, v as usize))
-                .collect(),
+            gain_db: ids.iter().map(|&v| env.gain_db(u, v as usize)).collect(),
             ed_ids: ids,
             ..Default::default()
         })

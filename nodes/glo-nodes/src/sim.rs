@@ -98,6 +98,8 @@ pub struct Latency {
     pub eds: usize,
     pub realtime: bool,
     pub step_us: Vec<f64>,
+    /// When the sim had every answer of step 0 (the suite is up), seconds since the Unix epoch.
+    pub step0_done_unix_s: f64,
 }
 
 /// One answer the sim takes: the association's, or a gateway's (UAV index first).
@@ -514,6 +516,8 @@ impl SimCore {
             }
         }
         self.published_up = self.up.clone();
+        // The whole G[t] for /gains (the step computed only the entries it needed).
+        let gains = (self.env.t() < self.model.steps()).then(|| self.env.gains().clone());
         let (model, env) = (&self.model, &self.env);
         let t = env.t();
         let sc = &model.scenario;
@@ -545,17 +549,14 @@ impl SimCore {
                     arrived: model.arrived(p),
                 })
                 .collect(),
-            gains: (t < model.steps()).then(|| {
-                let g = env.gains();
-                GainMatrix {
-                    header: wire::header(t, dt, ""),
-                    mission: self.mission.0,
-                    step: t as u32,
-                    n_uavs: g.n_uavs as u32,
-                    n_eds: g.n_eds as u32,
-                    gain_db: g.db.clone(),
-                    gateway_up: self.published_up.clone(),
-                }
+            gains: gains.map(|g| GainMatrix {
+                header: wire::header(t, dt, ""),
+                mission: self.mission.0,
+                step: t as u32,
+                n_uavs: g.n_uavs as u32,
+                n_eds: g.n_eds as u32,
+                gain_db: g.db,
+                gateway_up: self.published_up.clone(),
             }),
         }
     }
@@ -1072,6 +1073,7 @@ pub async fn run(
 
     let mut last_arrival: Option<Instant> = None;
     let mut latency = Vec::with_capacity(model.steps());
+    let mut step0_done = std::time::SystemTime::now();
     let shutdown = dds::shutdown_signal();
     tokio::pin!(shutdown);
     let mut next_tick = tokio::time::Instant::now();
@@ -1148,6 +1150,9 @@ pub async fn run(
                 latency.push((a - published).as_secs_f64() * 1e6);
             }
         }
+        if t == 0 {
+            step0_done = std::time::SystemTime::now();
+        }
         let metrics = core.step()?;
         for (u, v) in vehicles.iter().enumerate() {
             let p = core.env().positions()[u];
@@ -1181,6 +1186,9 @@ pub async fn run(
             eds: v,
             realtime: opts.realtime,
             step_us: latency,
+            step0_done_unix_s: step0_done
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64()),
         };
         std::fs::write(path, serde_json::to_string(&l)?)
             .with_context(|| format!("writing {}", path.display()))?;
@@ -1240,7 +1248,7 @@ async fn publish_state(pubs: &Publishers, state: StateMsgs, t: usize) -> Result<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glo_model::policy::builtin_agent;
+    use glo_model::policy::builtin_agents;
     use glo_model::{BuiltinPolicy, Scenario};
 
     /// The mission of the tests, and the participants of a gateway and of a stranger.
@@ -1288,7 +1296,7 @@ mod tests {
             let (n, dt) = (m.n_uavs(), m.scenario.dt());
             let mut core = core(&m);
             let mut env = Env::new(Arc::clone(&m), 0);
-            let mut agents: Vec<_> = (0..n).map(|u| builtin_agent(policy, &m, 0, u)).collect();
+            let mut agents = builtin_agents(policy, &m, 0);
             let d = m.obs.dim();
             let mut obs = vec![0.0f32; n * d];
             assert_eq!(core.eds().positions.len(), m.n_eds());

@@ -257,13 +257,20 @@ impl PyBatchEnv {
 #[pymethods]
 impl PyBatchEnv {
     #[new]
-    fn new(scenario: &PyScenario, num_envs: usize) -> PyResult<Self> {
+    #[pyo3(signature = (scenario, num_envs, threads=1))]
+    fn new(scenario: &PyScenario, num_envs: usize, threads: usize) -> PyResult<Self> {
         if num_envs == 0 {
             return Err(value_error("num_envs must be at least 1"));
         }
-        Ok(PyBatchEnv {
-            inner: BatchEnv::new(Arc::clone(&scenario.model), num_envs),
-        })
+        let mut inner = BatchEnv::new(Arc::clone(&scenario.model), num_envs);
+        inner.set_threads(threads).map_err(value_error)?;
+        Ok(PyBatchEnv { inner })
+    }
+
+    /// The number of threads the environments are stepped on.
+    #[getter]
+    fn threads(&self) -> usize {
+        self.inner.threads()
     }
 
     /// Restarts every environment at episode 0; returns (obs [n, U, obs_dim], state [n, state_dim]).
@@ -481,7 +488,7 @@ impl PyEnv {
     }
 
     /// The global state s[t].
-    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+    fn state<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         array(py, &self.inner.state(), &[self.inner.model().state.dim()])
     }
     /// The current step t.

@@ -38,13 +38,16 @@ class VecEnv:
 
     Environment i follows the random streams of environment index i, so ``VecEnv`` env 0 and a
     ``ParallelEnv`` with the same scenario give the same episodes for the same actions.
+    ``threads > 1`` steps the environments on that many threads of their own (the same results
+    bit for bit; worth it when the learner leaves cores idle).
     """
 
-    def __init__(self, num_envs: int, scenario=None, seed: int | None = None, **overrides: Any):
+    def __init__(self, num_envs: int, scenario=None, seed: int | None = None, threads: int = 1,
+                 **overrides: Any):
         if int(num_envs) < 1:
             raise ValueError(f"num_envs: must be at least 1, got {num_envs}")
         self.scenario = make_scenario(scenario, seed=seed, **overrides)
-        self._core = _core.BatchEnv(self.scenario, int(num_envs))
+        self._core = _core.BatchEnv(self.scenario, int(num_envs), int(threads))
         self.num_envs = int(num_envs)
         self.n_agents = self.scenario.n_agents
         self.obs_dim = self.scenario.obs_dim
