@@ -26,7 +26,7 @@ use std::io::Write as _;
 use std::process::ExitCode;
 
 use glo_msgs::builtin_interfaces::Time;
-use glo_msgs::geometry_msgs::{Point, Pose, PoseStamped, Quaternion};
+use glo_msgs::geometry_msgs::{Point, Pose, PoseArray, PoseStamped, Quaternion};
 use glo_msgs::glo_msgs::{
     AssociatedEds, Association, EdPositions, GainMatrix, Heartbeat, LoraConfig, StepMetrics,
     UavStatus,
@@ -192,6 +192,22 @@ fn entries() -> Vec<Entry> {
                         position: point(250.0, -17.25, 100.0),
                         orientation: Quaternion::from_yaw(-0.5),
                     },
+                },
+            ]
+        ),
+        entry!(
+            PoseArray,
+            [
+                PoseArray::default(),
+                PoseArray {
+                    header: headers()[1].clone(),
+                    poses: vec![
+                        Pose {
+                            position: points()[1],
+                            orientation: Quaternion::from_yaw(2.0),
+                        },
+                        Pose::default(),
+                    ],
                 },
             ]
         ),

@@ -1,7 +1,7 @@
 //! The messages of the GLo node suite as serde types, field for field as the `.msg` files of the
 //! `glo_msgs` ROS 2 package beside this crate (`msg/*.msg`), plus the standard ROS 2 types the
 //! nodes use (ros2-client ships none of them): `builtin_interfaces/Time`, `std_msgs/Header`,
-//! `geometry_msgs/{Point, Quaternion, Pose, PoseStamped}` and `rosgraph_msgs/Clock`.
+//! `geometry_msgs/{Point, Quaternion, Pose, PoseStamped, PoseArray}` and `rosgraph_msgs/Clock`.
 //!
 //! Serialised by ros2-client as CDR, these are wire compatible with any ROS 2 peer: field order
 //! and types follow the ROS 2 interface definitions (`tests/python/test_msgs.py` checks every
@@ -147,6 +147,14 @@ pub mod geometry_msgs {
         pub pose: Pose,
     }
     ros_message!(PoseStamped, "geometry_msgs", "PoseStamped");
+
+    /// `geometry_msgs/msg/PoseArray`: poses in one frame, with one header.
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct PoseArray {
+        pub header: Header,
+        pub poses: Vec<Pose>,
+    }
+    ros_message!(PoseArray, "geometry_msgs", "PoseArray");
 }
 
 pub mod rosgraph_msgs {
@@ -354,6 +362,15 @@ Quaternion orientation
 
 std_msgs/Header header
 Pose pose
+";
+
+    /// `geometry_msgs/msg/PoseArray`.
+    pub const POSE_ARRAY_MSG: &str = "\
+# An array of poses with a header for global reference.
+
+std_msgs/Header header
+
+Pose[] poses
 ";
 
     /// `rosgraph_msgs/msg/Clock`.

@@ -83,6 +83,7 @@ def expected_topics(n_uavs):
     for u in range(n_uavs):
         t |= {
             f"/uav{u}/pose": "geometry_msgs/msg/PoseStamped",
+            f"/uav{u}/neighbours": "geometry_msgs/msg/PoseArray",
             f"/uav{u}/status": "glo_msgs/msg/UavStatus",
             f"/uav{u}/associated_eds": "glo_msgs/msg/AssociatedEds",
             f"/uav{u}/setpoint": "geometry_msgs/msg/PoseStamped",
@@ -207,13 +208,13 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
 
     got = read_all(bag, ts)
     counts = {t: len(v) for t, v in got.items()}
-    # Every step topic: one message per step (poses and statuses also at t = T, where the UAVs
+    # Every step topic: one message per step (poses, neighbours and statuses also at t = T, where the UAVs
     # ended); /eds once. /clock is best effort and volatile: it holds the clock samples sent
     # after the sim's writer matched the recorder, i.e. the steps from some k on.
     for t in expected_topics(U):
         # /heartbeat: every node's, every 100 ms while the mission ran (checked below).
         want = {"/eds": 1, "/clock": counts["/clock"], "/heartbeat": counts["/heartbeat"]}.get(
-            t, T + 1 if t.endswith(("/pose", "/status")) else T)
+            t, T + 1 if t.endswith(("/pose", "/neighbours", "/status")) else T)
         assert counts[t] == want, t
     clocks = [m.clock.sec + m.clock.nanosec * 1e-9 for _, m in got["/clock"]]
     assert T <= len(clocks) <= T + 1
@@ -374,7 +375,7 @@ def test_a_rosbags_bag_replays_into_the_gateways(binaries, tmp_path):
             "--record", original)
     # The live nodes join the recorded mission: they take only samples keyed with its id.
     mission_id = json.loads(m.stdout)["mission"]
-    sim_out = ["/clock", "/eds", "/gains"] + [f"/uav{u}/{b}" for u in range(U) for b in ("pose", "status")]
+    sim_out = ["/clock", "/eds", "/gains"] + [f"/uav{u}/{b}" for u in range(U) for b in ("pose", "neighbours", "status")]
     played = tmp_path / "rosbags_bag"
     n = write_rosbags_bag(original, played, sim_out, ts)
     meta = (played / "metadata.yaml").read_text()

@@ -29,6 +29,7 @@ STD_TYPES = [
     "geometry_msgs/msg/Quaternion",
     "geometry_msgs/msg/Pose",
     "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/PoseArray",
     "rosgraph_msgs/msg/Clock",
 ]
 CDR_LE_HEADER = b"\x00\x01\x00\x00"  # representation id CDR_LE, options 0

@@ -20,6 +20,7 @@ pub fn msg_text(type_name: &str) -> Option<&'static str> {
         ("geometry_msgs", "Quaternion") => Some(glo_msgs::definitions::QUATERNION_MSG),
         ("geometry_msgs", "Pose") => Some(glo_msgs::definitions::POSE_MSG),
         ("geometry_msgs", "PoseStamped") => Some(glo_msgs::definitions::POSE_STAMPED_MSG),
+        ("geometry_msgs", "PoseArray") => Some(glo_msgs::definitions::POSE_ARRAY_MSG),
         ("rosgraph_msgs", "Clock") => Some(glo_msgs::definitions::CLOCK_MSG),
         _ => None,
     };

@@ -30,7 +30,8 @@ pub enum Compression {
 The bag: DIR/metadata.yaml and DIR/<DIR name>_0.mcap (MCAP profile ros2, schemas ros2msg with \
 full definitions, messages cdr, log_time = receive time, publish_time = the writer's source \
 timestamp), the format `ros2 bag record -s mcap` writes. Topics: /clock, /eds, /gains, \
-/association, /metrics and each UAV's pose, status, associated_eds, setpoint and lora_config, \
+/association, /metrics, /heartbeat and each UAV's pose, neighbours, status, associated_eds, setpoint \
+and lora_config, \
 with the suite's QoS (the step topics keep the whole mission, so a late recorder still gets \
 every step; /clock is best effort and volatile).
 

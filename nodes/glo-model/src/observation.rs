@@ -238,6 +238,13 @@ impl ObservationLayout {
         )
     }
 
+    /// Whether a UAV at `pos` senses one at `q`: within the sensing radius plus `margin_m`
+    /// (eq. 25's neighbour block, margin 0; the sim's `/uavN/neighbours` adds one step of flight).
+    pub fn senses(&self, pos: &Vector2<f64>, q: &Vector2<f64>, margin_m: f64) -> bool {
+        let r = self.sensing_radius_m + margin_m;
+        (q - pos).norm_squared() <= r * r
+    }
+
     /// Writes o_u[t] (eq. 25) into `out` (length `dim()`): own position, propulsion power kappa_u,
     /// CS, up to Lambda_max associated EDs `(position, gain in dB)`, the other UAVs
     /// (`others`, all of them: those beyond the sensing radius are left out here), and the
@@ -281,13 +288,12 @@ impl ObservationLayout {
             }
         }
         let base = self.neighbour_offset();
-        let r2 = self.sensing_radius_m * self.sensing_radius_m;
         let mut k = 0;
         for q in others {
             if k + 1 >= self.n_uavs {
                 break;
             }
-            if (q - pos).norm_squared() <= r2 {
+            if self.senses(pos, &q, 0.0) {
                 let o = base + NEIGHBOUR_SLOT * k;
                 if self.relative_neighbours() {
                     out[o] = ((q.x - pos.x) / self.sensing_radius_m) as f32;

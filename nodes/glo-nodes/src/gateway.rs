@@ -1,6 +1,7 @@
 //! `gateway_node --uav N`: one UAV's LoRa gateway and flight brain. It subscribes to what UAV N
 //! can observe at step t (its pose and status, its associated EDs' positions and gains, the
-//! other UAVs' poses, of which the observation keeps those within the sensing radius), builds
+//! other UAVs it senses: `/uavN/neighbours`, of which the observation keeps those within the
+//! sensing radius of its own pose), builds
 //! o_N[t] with the model's observation builder (`ObservationLayout::write`, the code training
 //! uses), asks its policy (an exported ONNX policy, factorised or flat, keeping its recurrent
 //! state if it has one; or a built-in one) for an action, applies the model's return-to-home
@@ -16,7 +17,7 @@ use futures::{Stream, StreamExt};
 use glo_model::nalgebra::Vector2;
 use glo_model::rng::{self, Purpose};
 use glo_model::{AgentPolicy, Model};
-use glo_msgs::geometry_msgs::PoseStamped;
+use glo_msgs::geometry_msgs::{PoseArray, PoseStamped};
 use glo_msgs::glo_msgs::{AssociatedEds, LoraConfig, UavStatus};
 use rand_chacha::ChaCha8Rng;
 use ros2_client::Node;
@@ -33,6 +34,18 @@ pub enum InputError {
     PoseStamp { uav: usize },
     #[error("pose of UAV {uav} at step {step} is not finite or not in frame `map`")]
     PoseValue { uav: usize, step: u32 },
+    #[error("neighbours of UAV {uav}: the stamp is no step's sim time")]
+    NeighbourStamp { uav: usize },
+    #[error(
+        "neighbours of UAV {uav} at step {step}: {got} poses, not finite, not in frame `map` or \
+         more than the {max} other UAVs"
+    )]
+    NeighbourValue {
+        uav: usize,
+        step: u32,
+        got: usize,
+        max: usize,
+    },
     #[error("status of step {step}: propulsion power {value} is not finite and >= 0")]
     Status { step: u32, value: f64 },
     #[error("associated EDs of step {step}: {what}")]
@@ -78,7 +91,10 @@ pub struct Gateway {
     noise: ChaCha8Rng,
     returning: bool,
     obs: Vec<f32>,
-    poses: BTreeMap<u32, Vec<Option<Vector2<f64>>>>,
+    /// Per step: the UAV's own position.
+    poses: BTreeMap<u32, Vector2<f64>>,
+    /// Per step: the other UAVs it senses (`/uavN/neighbours`), UAV index order.
+    neighbours: BTreeMap<u32, Vec<Vector2<f64>>>,
     power: BTreeMap<u32, f64>,
     cells: BTreeMap<u32, AssociatedEds>,
     last_acted: Option<u32>,
@@ -110,6 +126,7 @@ impl Gateway {
             model,
             returning: false,
             poses: BTreeMap::new(),
+            neighbours: BTreeMap::new(),
             power: BTreeMap::new(),
             cells: BTreeMap::new(),
             last_acted: None,
@@ -122,17 +139,45 @@ impl Gateway {
         self.last_acted.is_none_or(|d| step > d) && (step as usize) < self.model.steps()
     }
 
-    /// Files UAV `w`'s pose (its own or a neighbour's).
-    pub fn on_pose(&mut self, w: usize, m: &PoseStamped) -> Result<(), InputError> {
+    /// Files the UAV's own pose.
+    pub fn on_pose(&mut self, m: &PoseStamped) -> Result<(), InputError> {
+        let uav = self.uav;
         let step = wire::step_of(&m.header.stamp, self.model.scenario.dt())
-            .ok_or(InputError::PoseStamp { uav: w })?;
+            .ok_or(InputError::PoseStamp { uav })?;
         let p = wire::horizontal(m);
         if !(p.x.is_finite() && p.y.is_finite() && wire::in_map_frame(&m.header)) {
-            return Err(InputError::PoseValue { uav: w, step });
+            return Err(InputError::PoseValue { uav, step });
         }
         if self.fresh(step) {
-            let n = self.model.n_uavs();
-            self.poses.entry(step).or_insert_with(|| vec![None; n])[w] = Some(p);
+            self.poses.insert(step, p);
+        }
+        Ok(())
+    }
+
+    /// Files the other UAVs the UAV senses at a step (at most U - 1 poses, map frame).
+    pub fn on_neighbours(&mut self, m: &PoseArray) -> Result<(), InputError> {
+        let uav = self.uav;
+        let step = wire::step_of(&m.header.stamp, self.model.scenario.dt())
+            .ok_or(InputError::NeighbourStamp { uav })?;
+        let max = self.model.n_uavs() - 1;
+        let finite = m
+            .poses
+            .iter()
+            .all(|q| q.position.x.is_finite() && q.position.y.is_finite());
+        if m.poses.len() > max || !finite || !wire::in_map_frame(&m.header) {
+            return Err(InputError::NeighbourValue {
+                uav,
+                step,
+                got: m.poses.len(),
+                max,
+            });
+        }
+        if self.fresh(step) {
+            let ps = m
+                .poses
+                .iter()
+                .map(|q| Vector2::new(q.position.x, q.position.y));
+            self.neighbours.insert(step, ps.collect());
         }
         Ok(())
     }
@@ -220,13 +265,14 @@ impl Gateway {
         let step = *self.poses.keys().rev().find(|s| {
             **s + ANSWER_WINDOW >= newest
                 && self.fresh(**s)
-                && self.poses[s].iter().all(Option::is_some)
+                && self.neighbours.contains_key(s)
                 && self.power.contains_key(s)
                 && self.cells.contains_key(s)
         })?;
         let cmd = self.act(step);
         self.last_acted = Some(step);
         self.poses.retain(|&s, _| s > step);
+        self.neighbours.retain(|&s, _| s > step);
         self.power.retain(|&s, _| s > step);
         self.cells.retain(|&s, _| s > step);
         Some(cmd)
@@ -236,23 +282,15 @@ impl Gateway {
     fn act(&mut self, step: u32) -> Command {
         let m = Arc::clone(&self.model);
         let u = self.uav;
-        let poses: Vec<Vector2<f64>> = self.poses[&step]
-            .iter()
-            .map(|p| p.expect("complete"))
-            .collect();
+        let pos = self.poses[&step];
         let cell = &self.cells[&step];
-        let pos = poses[u];
         self.last_pos = pos;
         let eds = cell
             .positions
             .iter()
             .zip(&cell.gain_db)
             .map(|(p, &g)| (Vector2::new(p.x, p.y), g));
-        let others = poses
-            .iter()
-            .enumerate()
-            .filter(|&(w, _)| w != u)
-            .map(|(_, q)| *q);
+        let others = self.neighbours[&step].iter().copied();
         m.obs.write(
             &mut self.obs,
             &pos,
@@ -305,10 +343,16 @@ impl Gateway {
 
 enum Incoming {
     Heartbeat(Participant, glo_msgs::glo_msgs::Heartbeat),
-    Pose(Participant, usize, PoseStamped),
+    Sensed(Participant, Sensed),
     Status(Participant, UavStatus),
     Cell(AssociatedEds),
     ReadError(String, String),
+}
+
+/// What the sim tells a gateway of its UAV: its pose, or the UAVs it senses.
+enum Sensed {
+    Pose(PoseStamped),
+    Neighbours(PoseArray),
 }
 
 /// The gateway's autopilot link and how it is used.
@@ -329,19 +373,17 @@ pub async fn run(
     link: Option<AutopilotLink>,
     mission: MissionId,
 ) -> Result<()> {
-    let n = model.n_uavs();
     let dt = model.scenario.dt();
     let h = model.scenario.uav.altitude_m;
-    let pose_subs = (0..n)
-        .map(|w| dds::subscription(node, &topics.pose(w)))
-        .collect::<Result<Vec<_>, _>>()?;
+    let pose_sub = dds::subscription(node, &topics.pose(uav))?;
+    let neighbours_sub = dds::subscription(node, &topics.neighbours(uav))?;
     let status_sub = dds::subscription(node, &topics.status(uav))?;
     let cell_sub = dds::subscription(node, &topics.associated_eds(uav))?;
     let sp_pub = dds::publisher(node, &topics.setpoint(uav))?;
     let lora_pub = dds::publisher(node, &topics.lora_config(uav))?;
     let hb_sub = dds::subscription(node, &topics.heartbeat())?;
     let hb_pub = dds::publisher(node, &topics.heartbeat())?;
-    let mut streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
+    let streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
         Box::pin(hb_sub.async_stream().map(|r| match r {
             Ok((m, i)) => Incoming::Heartbeat(Participant::of(&i), m),
             Err(e) => Incoming::ReadError(topics.heartbeat().ros(), format!("{e:?}")),
@@ -354,17 +396,20 @@ pub async fn run(
             Ok((m, _)) => Incoming::Cell(m),
             Err(e) => Incoming::ReadError(topics.associated_eds(uav).ros(), format!("{e:?}")),
         })),
+        Box::pin(pose_sub.async_stream().map(|r| match r {
+            Ok((m, i)) => Incoming::Sensed(Participant::of(&i), Sensed::Pose(m)),
+            Err(e) => Incoming::ReadError(topics.pose(uav).ros(), format!("{e:?}")),
+        })),
+        Box::pin(neighbours_sub.async_stream().map(|r| match r {
+            Ok((m, i)) => Incoming::Sensed(Participant::of(&i), Sensed::Neighbours(m)),
+            Err(e) => Incoming::ReadError(topics.neighbours(uav).ros(), format!("{e:?}")),
+        })),
     ];
-    for (w, s) in pose_subs.iter().enumerate() {
-        streams.push(Box::pin(s.async_stream().map(move |r| match r {
-            Ok((m, i)) => Incoming::Pose(Participant::of(&i), w, m),
-            Err(e) => Incoming::ReadError(topics.pose(w).ros(), format!("{e:?}")),
-        })));
-    }
     let mut incoming = futures::stream::select_all(streams);
     let mut gw = Gateway::new(Arc::clone(&model), uav, agent, mission);
-    // Poses are taken from the participant that sent this UAV's status of this mission.
-    let mut vouched: Vouched<(usize, PoseStamped)> = Vouched::default();
+    // Poses and neighbours are taken from the participant that sent this UAV's status of this
+    // mission.
+    let mut vouched: Vouched<Sensed> = Vouched::default();
     let mut tally = Tally::default();
     let me = Peer::Gateway(uav as u32);
     let mut peers = Peers::default();
@@ -402,18 +447,22 @@ pub async fn run(
             continue;
         };
         let mut filed: Vec<(String, Result<(), InputError>)> = Vec::new();
-        let mut poses = Vec::new();
+        let mut sensed = Vec::new();
         match msg {
             Incoming::Heartbeat(p, hb) => {
                 let topic = topics.heartbeat().ros();
                 peers.heard_in(mission, &mut tally, &topic, &hb, p);
             }
-            Incoming::Pose(p, w, m) => match vouched.offer(p, (w, m)) {
-                Offer::Taken(pose) => poses.push(pose),
+            Incoming::Sensed(p, m) => match vouched.offer(p, m) {
+                Offer::Taken(m) => sensed.push(m),
                 Offer::Waiting { evicted } => {
                     for _ in 0..evicted {
                         tally.count(
-                            &topics.pose(w).ros(),
+                            &format!(
+                                "{} or {}",
+                                topics.pose(uav).ros(),
+                                topics.neighbours(uav).ros()
+                            ),
                             Dropped::Unvouched,
                             &"no status of this mission came from its participant",
                         );
@@ -423,23 +472,30 @@ pub async fn run(
             Incoming::Status(p, m) => {
                 let r = gw.on_status(&m);
                 if r.is_ok() {
-                    poses = vouched.vouch(p);
+                    sensed = vouched.vouch(p);
                 }
                 filed.push((topics.status(uav).ros(), r));
             }
             Incoming::Cell(m) => filed.push((topics.associated_eds(uav).ros(), gw.on_cell(m))),
             Incoming::ReadError(topic, e) => tally.count(&topic, Dropped::Undecodable, &e),
         }
-        for (w, mut m) in poses {
-            if let Some(p) = link
-                .as_ref()
-                .filter(|l| l.pose_from_autopilot && w == uav)
-                .and_then(|l| l.companion.position())
-            {
-                m.pose.position.x = p[0];
-                m.pose.position.y = p[1];
+        for m in sensed {
+            match m {
+                Sensed::Pose(mut m) => {
+                    if let Some(p) = link
+                        .as_ref()
+                        .filter(|l| l.pose_from_autopilot)
+                        .and_then(|l| l.companion.position())
+                    {
+                        m.pose.position.x = p[0];
+                        m.pose.position.y = p[1];
+                    }
+                    filed.push((topics.pose(uav).ros(), gw.on_pose(&m)));
+                }
+                Sensed::Neighbours(m) => {
+                    filed.push((topics.neighbours(uav).ros(), gw.on_neighbours(&m)))
+                }
             }
-            filed.push((topics.pose(w).ros(), gw.on_pose(w, &m)));
         }
         for (topic, r) in filed {
             if let Err(e) = r {
@@ -513,10 +569,18 @@ mod tests {
     fn feed(gw: &mut Gateway, env: &Env, u: usize) {
         let m = env.model();
         let (t, dt) = (env.t(), m.scenario.dt());
-        for (w, p) in env.positions().iter().enumerate() {
-            gw.on_pose(w, &wire::pose_stamped(p, 150.0, 0.3, t, dt))
-                .unwrap();
-        }
+        let ps = env.positions();
+        gw.on_pose(&wire::pose_stamped(&ps[u], 150.0, 0.3, t, dt))
+            .unwrap();
+        // Every other UAV: the gateway keeps those within its sensing radius.
+        let others = (0..ps.len()).filter(|&w| w != u);
+        gw.on_neighbours(&PoseArray {
+            header: wire::header(t, dt, wire::MAP_FRAME),
+            poses: others
+                .map(|w| wire::pose_stamped(&ps[w], 150.0, 0.3, t, dt).pose)
+                .collect(),
+        })
+        .unwrap();
         gw.on_status(&UavStatus {
             step: t as u32,
             propulsion_power_w: env.propulsion_power()[u],
@@ -645,15 +709,45 @@ mod tests {
         let mut p = wire::pose_stamped(&Vector2::new(1.0, 2.0), 150.0, 0.0, 0, 0.5);
         p.header.frame_id = "odom".into();
         assert_eq!(
-            gw.on_pose(0, &p),
+            gw.on_pose(&p),
             Err(InputError::PoseValue { uav: 0, step: 0 })
         );
         p.header.frame_id = "map".into();
         p.pose.position.x = f64::INFINITY;
-        assert!(gw.on_pose(0, &p).is_err());
+        assert!(gw.on_pose(&p).is_err());
         p.pose.position.x = 1.0;
         p.header.stamp.nanosec = 250_000_000;
-        assert_eq!(gw.on_pose(0, &p), Err(InputError::PoseStamp { uav: 0 }));
+        assert_eq!(gw.on_pose(&p), Err(InputError::PoseStamp { uav: 0 }));
+        // Neighbours: at most U - 1 = 1 pose, finite, map frame, a step's stamp.
+        let near = |n: usize, x: f64| PoseArray {
+            header: wire::header(0, 0.5, wire::MAP_FRAME),
+            poses: vec![wire::pose_stamped(&Vector2::new(x, 20.0), 150.0, 0.0, 0, 0.5).pose; n],
+        };
+        let e = gw.on_neighbours(&near(2, 10.0)).unwrap_err();
+        assert_eq!(
+            e,
+            InputError::NeighbourValue {
+                uav: 0,
+                step: 0,
+                got: 2,
+                max: 1
+            }
+        );
+        assert!(
+            e.to_string()
+                .contains("neighbours of UAV 0 at step 0: 2 poses"),
+            "{e}"
+        );
+        assert!(gw.on_neighbours(&near(1, f64::NAN)).is_err());
+        let mut odd = near(1, 10.0);
+        odd.header.frame_id = "odom".into();
+        assert!(gw.on_neighbours(&odd).is_err());
+        odd.header.frame_id = "map".into();
+        odd.header.stamp.nanosec = 250_000_000;
+        assert_eq!(
+            gw.on_neighbours(&odd),
+            Err(InputError::NeighbourStamp { uav: 0 })
+        );
         let e = gw
             .on_status(&UavStatus {
                 propulsion_power_w: -1.0,
@@ -664,18 +758,22 @@ mod tests {
         // Nothing complete yet; then a full step 0 and a command.
         assert!(gw.poll().is_none());
         gw.on_cell(cell(&|_| {})).unwrap();
-        for w in 0..2 {
-            gw.on_pose(
-                w,
-                &wire::pose_stamped(&Vector2::new(10.0, 20.0 * w as f64), 150.0, 0.0, 0, 0.5),
-            )
-            .unwrap();
-        }
+        gw.on_pose(&wire::pose_stamped(
+            &Vector2::new(10.0, 0.0),
+            150.0,
+            0.0,
+            0,
+            0.5,
+        ))
+        .unwrap();
         gw.on_status(&UavStatus {
             propulsion_power_w: 168.0,
             ..Default::default()
         })
         .unwrap();
+        // Without its neighbours (an empty list is one) the step is not complete.
+        assert!(gw.poll().is_none());
+        gw.on_neighbours(&near(1, 10.0)).unwrap();
         assert_eq!(gw.poll().map(|c| c.step), Some(0));
         // Step 0 again (a late duplicate) is ignored, and so is a step past the mission.
         gw.on_cell(cell(&|_| {})).unwrap();

@@ -25,7 +25,7 @@ use glo_model::config::{sf_index, tp_index};
 use glo_model::nalgebra::Vector2;
 use glo_model::{Action, Env, EpisodeSummary, Model, ModelError};
 use glo_msgs::builtin_interfaces::Time;
-use glo_msgs::geometry_msgs::PoseStamped;
+use glo_msgs::geometry_msgs::{PoseArray, PoseStamped};
 use glo_msgs::glo_msgs::{
     Association, EdPositions, GainMatrix, LoraConfig, StepMetrics, UavStatus,
 };
@@ -284,12 +284,15 @@ pub struct GatewayLog {
     pub events: Vec<GatewayEvent>,
 }
 
-/// The messages of one step's state: the sim time, each UAV's pose and status, and G[t] (none
-/// after the last step, which has no answer to wait for).
+/// The messages of one step's state: the sim time, each UAV's pose, neighbours and status, and
+/// G[t] (none after the last step, which has no answer to wait for).
 #[derive(Debug, Clone, PartialEq)]
 pub struct StateMsgs {
     pub clock: Clock,
     pub poses: Vec<PoseStamped>,
+    /// Per UAV u: the other UAVs it senses (`ObservationLayout::senses` with a margin of one
+    /// step of flight, S_max dt), in UAV index order.
+    pub neighbours: Vec<PoseArray>,
     pub statuses: Vec<UavStatus>,
     pub gains: Option<GainMatrix>,
 }
@@ -524,16 +527,34 @@ impl SimCore {
         let (dt, h) = (sc.dt(), sc.uav.altitude_m);
         let last = env.last();
         let moved = t > 0;
+        let poses: Vec<PoseStamped> = env
+            .positions()
+            .iter()
+            .enumerate()
+            .map(|(u, p)| wire::pose_stamped(p, h, self.yaw[u], t, dt))
+            .collect();
+        let margin = sc.uav.s_max_mps * dt;
+        let neighbours = env
+            .positions()
+            .iter()
+            .enumerate()
+            .map(|(u, p)| PoseArray {
+                header: wire::header(t, dt, wire::MAP_FRAME),
+                poses: env
+                    .positions()
+                    .iter()
+                    .enumerate()
+                    .filter(|&(w, q)| w != u && model.obs.senses(p, q, margin))
+                    .map(|(w, _)| poses[w].pose)
+                    .collect(),
+            })
+            .collect();
         StateMsgs {
             clock: Clock {
                 clock: wire::stamp(t, dt),
             },
-            poses: env
-                .positions()
-                .iter()
-                .enumerate()
-                .map(|(u, p)| wire::pose_stamped(p, h, self.yaw[u], t, dt))
-                .collect(),
+            poses,
+            neighbours,
             statuses: env
                 .positions()
                 .iter()
@@ -960,6 +981,7 @@ struct Publishers {
     gains: Publisher<GainMatrix>,
     metrics: Publisher<StepMetrics>,
     pose: Vec<Publisher<PoseStamped>>,
+    neighbours: Vec<Publisher<PoseArray>>,
     status: Vec<Publisher<UavStatus>>,
 }
 
@@ -980,6 +1002,9 @@ pub async fn run(
         metrics: dds::publisher(node, &topics.metrics())?,
         pose: (0..n)
             .map(|u| dds::publisher(node, &topics.pose(u)))
+            .collect::<Result<_, _>>()?,
+        neighbours: (0..n)
+            .map(|u| dds::publisher(node, &topics.neighbours(u)))
             .collect::<Result<_, _>>()?,
         status: (0..n)
             .map(|u| dds::publisher(node, &topics.status(u)))
@@ -1217,18 +1242,24 @@ pub async fn run(
     })
 }
 
-/// Publishes step t's clock, poses, statuses and, last, the gains; returns when the gains went out.
+/// Publishes step t's clock, poses, neighbours, statuses and, last, the gains; returns when the
+/// gains went out.
 async fn publish_state(pubs: &Publishers, state: StateMsgs, t: usize) -> Result<Instant> {
     let err = |what: &str, e: String| anyhow::anyhow!("step {t}: publishing {what}: {e}");
     pubs.clock
         .async_publish(state.clock)
         .await
         .map_err(|e| err("the clock", format!("{e:?}")))?;
-    for (u, (pose, status)) in state.poses.into_iter().zip(state.statuses).enumerate() {
+    let each = state.poses.into_iter().zip(state.neighbours);
+    for (u, ((pose, neighbours), status)) in each.zip(state.statuses).enumerate() {
         pubs.pose[u]
             .async_publish(pose)
             .await
             .map_err(|e| err("a pose", format!("{e:?}")))?;
+        pubs.neighbours[u]
+            .async_publish(neighbours)
+            .await
+            .map_err(|e| err("a neighbour list", format!("{e:?}")))?;
         pubs.status[u]
             .async_publish(status)
             .await
@@ -1292,8 +1323,16 @@ mod tests {
     #[test]
     fn the_core_flies_the_mission_as_the_models_environment() {
         for policy in [BuiltinPolicy::Heuristic, BuiltinPolicy::Random] {
-            let m = model(&["uav.count=3", "ed.count=60", "seed=23", "time.steps=40"]);
+            let m = model(&[
+                "uav.count=3",
+                "ed.count=60",
+                "seed=23",
+                "time.steps=40",
+                "observation.sensing_radius_m=300",
+            ]);
             let (n, dt) = (m.n_uavs(), m.scenario.dt());
+            // (UAV, other) pairs listed as neighbours and pairs left out, over the mission.
+            let (mut sensed, mut unsensed) = (0, 0);
             let mut core = core(&m);
             let mut env = Env::new(Arc::clone(&m), 0);
             let mut agents = builtin_agents(policy, &m, 0);
@@ -1310,6 +1349,27 @@ mod tests {
                     assert_eq!(st.statuses[u].step, t as u32);
                 }
                 assert_eq!(st.gains.as_ref().unwrap().gain_db, env.gains().db);
+                // Neighbours: the others within 300 m plus one step of flight (S_max = 30 m/s
+                // times dt, 5 s here: T = 40 steps over 200 s).
+                for (u, nb) in st.neighbours.iter().enumerate() {
+                    let p = env.positions()[u];
+                    let want: Vec<(f64, f64)> = (0..n)
+                        .filter(|&w| w != u)
+                        .map(|w| env.positions()[w])
+                        .filter(|q| (q.x - p.x).hypot(q.y - p.y) <= 300.0 + 30.0 * dt)
+                        .map(|q| (q.x, q.y))
+                        .collect();
+                    let got: Vec<(f64, f64)> = nb
+                        .poses
+                        .iter()
+                        .map(|q| (q.position.x, q.position.y))
+                        .collect();
+                    assert_eq!(got, want, "t {t} UAV {u}");
+                    assert_eq!(nb.header.frame_id, "map");
+                    assert_eq!(nb.header.stamp, wire::stamp(t, dt));
+                    sensed += got.len();
+                    unsensed += n - 1 - got.len();
+                }
                 env.write_observations(&mut obs);
                 let actions: Vec<Action> = agents
                     .iter_mut()
@@ -1358,6 +1418,11 @@ mod tests {
             assert!(st.gains.is_none());
             assert_eq!(st.clock.clock, wire::stamp(m.steps(), dt));
             assert_eq!(st.poses.len(), n);
+            // Both cases happened: a UAV sensed another, and one did not.
+            assert!(
+                sensed > 0 && unsensed > 0,
+                "{policy:?}: {sensed} {unsensed}"
+            );
         }
     }
 

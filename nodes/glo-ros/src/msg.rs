@@ -87,6 +87,8 @@ suite_messages! {
     AssociatedEds => glo_msgs::glo_msgs::AssociatedEds,
     /// `geometry_msgs/PoseStamped`.
     PoseStamped => glo_msgs::geometry_msgs::PoseStamped,
+    /// `geometry_msgs/PoseArray`.
+    PoseArray => glo_msgs::geometry_msgs::PoseArray,
     /// `glo_msgs/UavStatus`.
     UavStatus => glo_msgs::glo_msgs::UavStatus,
     /// `glo_msgs/LoraConfig`.

@@ -3,7 +3,7 @@
 //!
 //! Names are relative to a suite namespace (`--namespace`, default `/`): `/eds`, `/gains`,
 //! `/association`, `/metrics`, `/heartbeat` and, per UAV N, `/uavN/pose`, `/uavN/status`,
-//! `/uavN/associated_eds`, `/uavN/setpoint`, `/uavN/lora_config`. `/clock` is always global, as
+//! `/uavN/neighbours`, `/uavN/associated_eds`, `/uavN/setpoint`, `/uavN/lora_config`. `/clock` is always global, as
 //! ROS 2 expects. On the wire (DDS) ROS 2 prefixes `rt`: `rt/uav0/pose`. The QoS of each kind
 //! is documented in `qos`.
 //!
@@ -15,7 +15,7 @@
 
 use std::marker::PhantomData;
 
-use glo_msgs::geometry_msgs::PoseStamped;
+use glo_msgs::geometry_msgs::{PoseArray, PoseStamped};
 use glo_msgs::glo_msgs::{
     AssociatedEds, Association, EdPositions, GainMatrix, Heartbeat, LoraConfig, StepMetrics,
     UavStatus,
@@ -110,6 +110,10 @@ topic_table! {
     uav {
         /// `/uavN/pose`, geometry_msgs/PoseStamped (frame `map`); step QoS.
         pose: "pose", PoseStamped, Step;
+        /// `/uavN/neighbours`, geometry_msgs/PoseArray (frame `map`): what UAV N senses of the
+        /// other UAVs at step t, those within its sensing radius plus one step of flight, in UAV
+        /// index order (the gateway keeps those within the radius of its own pose); step QoS.
+        neighbours: "neighbours", PoseArray, Step;
         /// `/uavN/status`, glo_msgs/UavStatus; step QoS.
         status: "status", UavStatus, Step;
         /// `/uavN/associated_eds`, glo_msgs/AssociatedEds: gateway N's share of A[t]; step QoS.
@@ -419,11 +423,13 @@ mod tests {
                 "/metrics",
                 "/heartbeat",
                 "/uav0/pose",
+                "/uav0/neighbours",
                 "/uav0/status",
                 "/uav0/associated_eds",
                 "/uav0/setpoint",
                 "/uav0/lora_config",
                 "/uav1/pose",
+                "/uav1/neighbours",
                 "/uav1/status",
                 "/uav1/associated_eds",
                 "/uav1/setpoint",
@@ -439,6 +445,7 @@ mod tests {
             t.metrics().erased(),
             t.heartbeat().erased(),
             t.pose(1).erased(),
+            t.neighbours(1).erased(),
             t.status(1).erased(),
             t.associated_eds(1).erased(),
             t.setpoint(1).erased(),
@@ -455,6 +462,8 @@ mod tests {
         assert_eq!(t.lora_config(0).erased().ty, MsgType::LoraConfig);
         assert_eq!(t.heartbeat().qos, qos::heartbeat());
         assert_eq!(t.heartbeat().erased().ty, MsgType::Heartbeat);
+        assert_eq!(t.neighbours(0).erased().ty, MsgType::PoseArray);
+        assert_eq!(t.neighbours(0).qos, qos::step(400));
     }
 
     #[test]
