@@ -88,6 +88,7 @@ def expected_topics(n_uavs):
             f"/uav{u}/associated_eds": "glo_msgs/msg/AssociatedEds",
             f"/uav{u}/setpoint": "geometry_msgs/msg/PoseStamped",
             f"/uav{u}/lora_config": "glo_msgs/msg/LoraConfig",
+            f"/uav{u}/gateway_heartbeat": "glo_msgs/msg/Heartbeat",
         }
     return t
 
@@ -193,7 +194,7 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
                 assert top + "\n" == (MSGS / f"{msg}.msg").read_text() or top == (MSGS / f"{msg}.msg").read_text()
                 assert "\nMSG: std_msgs/Header\n" in c.msgdef.data
             (q,) = c.ext.offered_qos_profiles
-            if name in ("/clock", "/heartbeat"):
+            if name == "/clock" or name.endswith("heartbeat"):
                 assert (q.reliability, q.durability, q.depth) == (
                     QosReliability.BEST_EFFORT, QosDurability.VOLATILE, 1)
             elif name == "/eds":
@@ -212,9 +213,11 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
     # ended); /eds once. /clock is best effort and volatile: it holds the clock samples sent
     # after the sim's writer matched the recorder, i.e. the steps from some k on.
     for t in expected_topics(U):
-        # /heartbeat: every node's, every 100 ms while the mission ran (checked below).
-        want = {"/eds": 1, "/clock": counts["/clock"], "/heartbeat": counts["/heartbeat"]}.get(
+        # The heartbeat topics: every 100 ms while the mission ran (checked below).
+        want = {"/eds": 1, "/clock": counts["/clock"]}.get(
             t, T + 1 if t.endswith(("/pose", "/neighbours", "/status")) else T)
+        if t.endswith("heartbeat"):
+            want = counts[t]
         assert counts[t] == want, t
     clocks = [m.clock.sec + m.clock.nanosec * 1e-9 for _, m in got["/clock"]]
     assert T <= len(clocks) <= T + 1
@@ -247,8 +250,11 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
     assert [g.step for g in gains] == list(range(T))
     # The heartbeats of every node of the mission are in the bag, each node's counting up.
     beats = {}
-    for _, m in got["/heartbeat"]:
-        beats.setdefault((m.node, m.uav), []).append(m.seq)
+    for topic in ["/heartbeat"] + [f"/uav{u}/gateway_heartbeat" for u in range(U)]:
+        for _, m in got[topic]:
+            beats.setdefault((m.node, m.uav), []).append(m.seq)
+            # Gateway N beats on its own topic, the sim and the association node on /heartbeat.
+            assert topic == ("/heartbeat" if m.uav < 0 else f"/uav{m.uav}/gateway_heartbeat"), (topic, m.node)
     assert set(beats) == {("sim", -1), ("association", -1)} | {("gateway", u) for u in range(U)}, beats
     assert all(s == sorted(s) for s in beats.values()), beats
     # Every keyed sample of the bag carries the mission's key (the summary's mission id).

@@ -382,7 +382,7 @@ pub async fn run(
     let sp_pub = dds::publisher(node, &topics.setpoint(uav))?;
     let lora_pub = dds::publisher(node, &topics.lora_config(uav))?;
     let hb_sub = dds::subscription(node, &topics.heartbeat())?;
-    let hb_pub = dds::publisher(node, &topics.heartbeat())?;
+    let hb_pub = dds::publisher(node, &topics.gateway_heartbeat(uav))?;
     let streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
         Box::pin(hb_sub.async_stream().map(|r| match r {
             Ok((m, i)) => Incoming::Heartbeat(Participant::of(&i), m),

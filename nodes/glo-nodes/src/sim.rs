@@ -869,7 +869,9 @@ impl SimCore {
 /// process's MAVLink vehicle links).
 enum Incoming {
     Input(Option<Participant>, Input),
-    Heartbeat(Participant, glo_msgs::glo_msgs::Heartbeat),
+    /// A heartbeat, and the gateway whose topic (`/uavN/gateway_heartbeat`) it came on (`None`:
+    /// `/heartbeat`).
+    Heartbeat(Participant, glo_msgs::glo_msgs::Heartbeat, Option<usize>),
     ReadError(String, String),
 }
 
@@ -897,7 +899,7 @@ struct Watch {
     heartbeat: Publisher<glo_msgs::glo_msgs::Heartbeat>,
     seq: u64,
     mission: MissionId,
-    topic: String,
+    topics: Topics,
 }
 
 impl Watch {
@@ -918,10 +920,27 @@ impl Watch {
         core: &mut SimCore,
         from: Participant,
         hb: &glo_msgs::glo_msgs::Heartbeat,
+        on: Option<usize>,
     ) -> Result<()> {
+        let topic = match on {
+            Some(u) => self.topics.gateway_heartbeat(u).ros(),
+            None => self.topics.heartbeat().ros(),
+        };
+        // On gateway N's topic only gateway N's heartbeat counts.
+        if let Some(u) = on.filter(|&u| Peer::of(hb) != Some(Peer::Gateway(u as u32))) {
+            core.tally_mut().count(
+                &topic,
+                Dropped::Refused,
+                &format_args!(
+                    "a heartbeat naming `{}` (UAV {}) on gateway {u}'s topic",
+                    hb.node, hb.uav
+                ),
+            );
+            return Ok(());
+        }
         let change = self
             .peers
-            .heard_in(self.mission, core.tally_mut(), &self.topic, hb, from);
+            .heard_in(self.mission, core.tally_mut(), &topic, hb, from);
         match change {
             Some(c) => self.apply(core, c),
             None => Ok(()),
@@ -1017,8 +1036,11 @@ pub async fn run(
         heartbeat: dds::publisher(node, &topics.heartbeat())?,
         seq: 0,
         mission: opts.mission,
-        topic: topics.heartbeat().ros(),
+        topics: topics.clone(),
     };
+    let gw_hb_subs = (0..n)
+        .map(|u| dds::subscription(node, &topics.gateway_heartbeat(u)))
+        .collect::<Result<Vec<_>, _>>()?;
     let sp_subs = (0..n)
         .map(|u| dds::subscription(node, &topics.setpoint(u)))
         .collect::<Result<Vec<_>, _>>()?;
@@ -1031,9 +1053,15 @@ pub async fn run(
         Err(e) => Incoming::ReadError(topics.association().ros(), format!("{e:?}")),
     })));
     streams.push(Box::pin(hb_sub.async_stream().map(|r| match r {
-        Ok((m, info)) => Incoming::Heartbeat(Participant::of(&info), m),
+        Ok((m, info)) => Incoming::Heartbeat(Participant::of(&info), m, None),
         Err(e) => Incoming::ReadError(topics.heartbeat().ros(), format!("{e:?}")),
     })));
+    for (u, s) in gw_hb_subs.iter().enumerate() {
+        streams.push(Box::pin(s.async_stream().map(move |r| match r {
+            Ok((m, info)) => Incoming::Heartbeat(Participant::of(&info), m, Some(u)),
+            Err(e) => Incoming::ReadError(topics.gateway_heartbeat(u).ros(), format!("{e:?}")),
+        })));
+    }
     let h = sc.uav.altitude_m;
     let mut vehicles = Vec::new();
     if let Some((urls, key)) = &opts.vehicles {
@@ -1121,7 +1149,9 @@ pub async fn run(
                         watch.expire(&mut core)?;
                     }
                     m = incoming.next() => match m {
-                        Some(Incoming::Heartbeat(from, hb)) => watch.heard(&mut core, from, &hb)?,
+                        Some(Incoming::Heartbeat(from, hb, on)) => {
+                            watch.heard(&mut core, from, &hb, on)?
+                        }
                         Some(m) => {
                             if accept(&mut core, m, true) {
                                 last_arrival = Some(Instant::now());
@@ -1152,7 +1182,9 @@ pub async fn run(
                         watch.expire(&mut core)?;
                     }
                     m = incoming.next() => match m {
-                        Some(Incoming::Heartbeat(from, hb)) => watch.heard(&mut core, from, &hb)?,
+                        Some(Incoming::Heartbeat(from, hb, on)) => {
+                            watch.heard(&mut core, from, &hb, on)?
+                        }
                         Some(m) => {
                             if accept(&mut core, m, false) {
                                 last_arrival = Some(Instant::now());

@@ -1,5 +1,7 @@
-//! Liveness: every node publishes a heartbeat on `/heartbeat` every [`PERIOD`] (and a last one
-//! with `leaving` set when it stops in order); a peer silent for longer than [`LEASE`] is dead.
+//! Liveness: every node publishes a heartbeat every [`PERIOD`] (and a last one with `leaving`
+//! set when it stops in order), the sim and the association node on `/heartbeat`, gateway N on
+//! `/uavN/gateway_heartbeat` (only the sim watches the gateways); a peer silent for longer than
+//! [`LEASE`] is dead.
 //!
 //! A heartbeat topic rather than DDS liveliness QoS: RustDDS does not report liveliness changes
 //! through ros2-client, and a topic also carries who the peer is (node kind, UAV, mission) to

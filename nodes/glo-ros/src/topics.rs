@@ -3,7 +3,8 @@
 //!
 //! Names are relative to a suite namespace (`--namespace`, default `/`): `/eds`, `/gains`,
 //! `/association`, `/metrics`, `/heartbeat` and, per UAV N, `/uavN/pose`, `/uavN/status`,
-//! `/uavN/neighbours`, `/uavN/associated_eds`, `/uavN/setpoint`, `/uavN/lora_config`. `/clock` is always global, as
+//! `/uavN/neighbours`, `/uavN/associated_eds`, `/uavN/setpoint`, `/uavN/lora_config`,
+//! `/uavN/gateway_heartbeat`. `/clock` is always global, as
 //! ROS 2 expects. On the wire (DDS) ROS 2 prefixes `rt`: `rt/uav0/pose`. The QoS of each kind
 //! is documented in `qos`.
 //!
@@ -103,8 +104,8 @@ topic_table! {
         association: "association", Association, Step;
         /// `/metrics`, glo_msgs/StepMetrics; step QoS.
         metrics: "metrics", StepMetrics, Step;
-        /// `/heartbeat`, glo_msgs/Heartbeat: every node's sign of life, every 100 ms;
-        /// heartbeat QoS.
+        /// `/heartbeat`, glo_msgs/Heartbeat: the sim's and the association node's sign of
+        /// life, every 100 ms; heartbeat QoS.
         heartbeat: "heartbeat", Heartbeat, Heartbeat;
     }
     uav {
@@ -122,6 +123,10 @@ topic_table! {
         setpoint: "setpoint", PoseStamped, Step;
         /// `/uavN/lora_config`, glo_msgs/LoraConfig: SF and TP dBm; step QoS.
         lora_config: "lora_config", LoraConfig, Step;
+        /// `/uavN/gateway_heartbeat`, glo_msgs/Heartbeat: gateway N's sign of life, every 100 ms, to
+        /// the sim only (a gateway needs no other gateway's: on one `/heartbeat` every node
+        /// would read every node's, (U + 2)^2 samples a period); heartbeat QoS.
+        gateway_heartbeat: "gateway_heartbeat", Heartbeat, Heartbeat;
     }
 }
 
@@ -428,12 +433,14 @@ mod tests {
                 "/uav0/associated_eds",
                 "/uav0/setpoint",
                 "/uav0/lora_config",
+                "/uav0/gateway_heartbeat",
                 "/uav1/pose",
                 "/uav1/neighbours",
                 "/uav1/status",
                 "/uav1/associated_eds",
                 "/uav1/setpoint",
                 "/uav1/lora_config",
+                "/uav1/gateway_heartbeat",
             ]
         );
         // The typed accessors and the runtime list agree, name, type and QoS.
@@ -450,6 +457,7 @@ mod tests {
             t.associated_eds(1).erased(),
             t.setpoint(1).erased(),
             t.lora_config(1).erased(),
+            t.gateway_heartbeat(1).erased(),
         ];
         for x in typed {
             let a = all.iter().find(|a| a.name == x.name).unwrap();
@@ -464,6 +472,8 @@ mod tests {
         assert_eq!(t.heartbeat().erased().ty, MsgType::Heartbeat);
         assert_eq!(t.neighbours(0).erased().ty, MsgType::PoseArray);
         assert_eq!(t.neighbours(0).qos, qos::step(400));
+        assert_eq!(t.gateway_heartbeat(3).ros(), "/uav3/gateway_heartbeat");
+        assert_eq!(t.gateway_heartbeat(3).qos, qos::heartbeat());
     }
 
     #[test]
