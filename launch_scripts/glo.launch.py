@@ -101,7 +101,8 @@ def processes(values, config_path, uavs):
             for flag in ("uavs", "eds"):
                 if values[flag]:
                     args += [f"--{flag}", str(int(values[flag]))]
-            out.append((sub(node["name"]), [exe] + args))
+            # A node's prefix (as ros2 launch's): the command it runs under, e.g. ip netns exec.
+            out.append((sub(node["name"]), [sub(a) for a in node.get("prefix", [])] + [exe] + args))
     return out
 
 

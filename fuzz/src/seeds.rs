@@ -15,7 +15,7 @@ use glo_bag::{Bag, BagWriter, OfferedQos, WriteOptions};
 use glo_model::episode::{TraceHeader, TraceStep};
 use glo_model::{Action, Env, Model, Scenario};
 use glo_msgs::builtin_interfaces::Time;
-use glo_msgs::geometry_msgs::{Point, PoseStamped, Quaternion};
+use glo_msgs::geometry_msgs::{Point, Pose, PoseArray, PoseStamped, Quaternion};
 use glo_msgs::glo_msgs::{
     AssociatedEds, Association, EdPositions, GainMatrix, Heartbeat, LoraConfig, StepMetrics,
     UavStatus,
@@ -148,6 +148,23 @@ pub fn cdr() -> Vec<Seed> {
     pose.pose.position = p(10.0);
     pose.pose.orientation = Quaternion::from_yaw(0.3);
     add("pose", cdr_of(&pose));
+    add("neighbours-default", cdr_of(&PoseArray::default()));
+    add(
+        "neighbours",
+        cdr_of(&PoseArray {
+            header: header(),
+            poses: vec![
+                Pose {
+                    position: p(20.0),
+                    orientation: Quaternion::from_yaw(-1.0),
+                },
+                Pose {
+                    position: p(30.0),
+                    ..Default::default()
+                },
+            ],
+        }),
+    );
     add("status-default", cdr_of(&UavStatus::default()));
     add(
         "status",

@@ -33,11 +33,104 @@ pub fn domain_id(explicit: Option<u16>) -> Result<u16> {
     Ok(id)
 }
 
-/// A ROS 2 context on `domain`; with `loopback`, DDS uses the loopback interface only.
+/// How far automatic (multicast) discovery reaches: ROS 2's `ROS_AUTOMATIC_DISCOVERY_RANGE`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DiscoveryRange {
+    /// Multicast on the selected interfaces (the default, as `SYSTEM_DEFAULT`).
+    #[default]
+    Subnet,
+    /// This host only: DDS uses the loopback interface.
+    Localhost,
+    /// No multicast at all: peers are found through `ROS_STATIC_PEERS` (and same-host
+    /// loopback) only, and no multicast locator is advertised.
+    Off,
+}
+
+/// How DDS finds its peers: the range of automatic discovery and the static peers, read from
+/// `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_STATIC_PEERS` (semicolon-separated addresses or
+/// host names) as ROS 2 (Iron and later) defines them.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Discovery {
+    pub range: DiscoveryRange,
+    /// Hosts SPDP is also announced to by unicast, whatever the range.
+    pub static_peers: Vec<std::net::IpAddr>,
+}
+
+impl Discovery {
+    /// The discovery settings of the environment (`ROS_AUTOMATIC_DISCOVERY_RANGE`,
+    /// `ROS_STATIC_PEERS`); unset or empty variables give the defaults.
+    pub fn from_env() -> Result<Discovery> {
+        let var = |k: &str| std::env::var(k).ok().filter(|v| !v.trim().is_empty());
+        Discovery::parse(
+            var("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref(),
+            var("ROS_STATIC_PEERS").as_deref(),
+        )
+    }
+
+    /// The discovery settings of the two variables' values.
+    pub fn parse(range: Option<&str>, peers: Option<&str>) -> Result<Discovery> {
+        use std::net::ToSocketAddrs;
+        let range = match range.map(|r| r.trim().to_ascii_uppercase()) {
+            None => DiscoveryRange::Subnet,
+            Some(r) => match r.as_str() {
+                "SUBNET" | "SYSTEM_DEFAULT" => DiscoveryRange::Subnet,
+                "LOCALHOST" => DiscoveryRange::Localhost,
+                "OFF" => DiscoveryRange::Off,
+                _ => return Err(Error::DiscoveryRange(r)),
+            },
+        };
+        let mut static_peers = Vec::new();
+        for p in peers.unwrap_or("").split(';').map(str::trim) {
+            if p.is_empty() {
+                continue;
+            }
+            let ip = match p.parse::<std::net::IpAddr>() {
+                Ok(ip) => ip,
+                Err(_) => (p, 0)
+                    .to_socket_addrs()
+                    .and_then(|mut a| {
+                        a.next().map(|a| a.ip()).ok_or_else(|| {
+                            std::io::Error::new(std::io::ErrorKind::NotFound, "no address")
+                        })
+                    })
+                    .map_err(|source| Error::StaticPeer {
+                        peer: p.into(),
+                        source,
+                    })?,
+            };
+            if !static_peers.contains(&ip) {
+                static_peers.push(ip);
+            }
+        }
+        Ok(Discovery {
+            range,
+            static_peers,
+        })
+    }
+}
+
+/// A ROS 2 context on `domain`; with `loopback`, DDS uses the loopback interface only. How it
+/// discovers peers comes from the environment ([`Discovery::from_env`]).
 pub fn context(domain: u16, loopback: bool) -> Result<Context> {
+    context_with(domain, loopback, &Discovery::from_env()?)
+}
+
+/// A ROS 2 context on `domain` that discovers its peers as `discovery` says; with `loopback`
+/// (or a `Localhost` range), DDS uses the loopback interface only.
+pub fn context_with(domain: u16, loopback: bool, discovery: &Discovery) -> Result<Context> {
+    let loopback = loopback || discovery.range == DiscoveryRange::Localhost;
     let mut b = rustdds::DomainParticipantBuilder::new(domain);
     if loopback {
+        if let Some(peer) = discovery.static_peers.iter().find(|p| !p.is_loopback()) {
+            return Err(Error::StaticPeerUnreachable { peer: *peer });
+        }
         b = b.with_only_networks([std::net::IpAddr::from([127, 0, 0, 1])]);
+    }
+    if !discovery.static_peers.is_empty() {
+        b = b.with_static_peers(discovery.static_peers.iter().copied());
+    }
+    if discovery.range == DiscoveryRange::Off {
+        b = b.multicast(false);
     }
     let dp = b
         .build()
@@ -169,5 +262,50 @@ pub async fn shutdown_signal() {
     #[cfg(not(unix))]
     {
         let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::net::IpAddr;
+
+    #[test]
+    fn discovery_reads_ros_2s_range_and_static_peers() {
+        let d = Discovery::parse(None, None).unwrap();
+        assert_eq!(d, Discovery::default());
+        assert_eq!(d.range, DiscoveryRange::Subnet);
+        let d =
+            Discovery::parse(Some("off"), Some(" 10.0.0.2; ;10.0.0.3;10.0.0.2;localhost")).unwrap();
+        assert_eq!(d.range, DiscoveryRange::Off);
+        let ip = |s: &str| s.parse::<IpAddr>().unwrap();
+        assert_eq!(d.static_peers[..2], [ip("10.0.0.2"), ip("10.0.0.3")]);
+        assert_eq!(d.static_peers.len(), 3, "{:?}", d.static_peers);
+        assert!(d.static_peers[2].is_loopback());
+        for (r, want) in [
+            ("SUBNET", DiscoveryRange::Subnet),
+            ("SYSTEM_DEFAULT", DiscoveryRange::Subnet),
+            ("LOCALHOST", DiscoveryRange::Localhost),
+        ] {
+            assert_eq!(Discovery::parse(Some(r), None).unwrap().range, want);
+        }
+        let e = Discovery::parse(Some("LAN"), None).unwrap_err().to_string();
+        assert!(e.contains("ROS_AUTOMATIC_DISCOVERY_RANGE=`LAN`"), "{e}");
+        let e = Discovery::parse(None, Some("10.0.0.2;no such host.invalid"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`no such host.invalid`"), "{e}");
+    }
+
+    #[test]
+    fn a_loopback_participant_refuses_static_peers_it_cannot_reach() {
+        let d = Discovery::parse(None, Some("10.0.0.2")).unwrap();
+        let e = context_with(0, true, &d)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(e.contains("10.0.0.2") && e.contains("--network"), "{e}");
+        let d = Discovery::parse(Some("LOCALHOST"), Some("10.0.0.2")).unwrap();
+        assert!(context_with(0, false, &d).is_err());
     }
 }

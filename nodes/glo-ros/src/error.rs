@@ -16,6 +16,25 @@ pub enum Error {
         #[source]
         source: std::num::ParseIntError,
     },
+    /// `ROS_AUTOMATIC_DISCOVERY_RANGE` holds no range ROS 2 defines.
+    #[error(
+        "ROS_AUTOMATIC_DISCOVERY_RANGE=`{0}` is not a discovery range (SUBNET, LOCALHOST, OFF or SYSTEM_DEFAULT)"
+    )]
+    DiscoveryRange(String),
+    /// An entry of `ROS_STATIC_PEERS` that is no address and does not resolve.
+    #[error(
+        "ROS_STATIC_PEERS entry `{peer}` is neither an IP address nor a host name that resolves"
+    )]
+    StaticPeer {
+        peer: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Static peers off this host while DDS is held to the loopback interface.
+    #[error(
+        "ROS_STATIC_PEERS names {peer}, which a participant on the loopback interface only cannot reach (fly with --network, or set loopback = false in the suite config)"
+    )]
+    StaticPeerUnreachable { peer: std::net::IpAddr },
     /// A domain id above `MAX_DOMAIN_ID`.
     #[error("domain id {0} is out of range 0..={MAX_DOMAIN_ID}")]
     DomainIdRange(u16),

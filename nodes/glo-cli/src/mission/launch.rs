@@ -161,6 +161,12 @@ pub struct NodeSpec {
     /// The node whose exit ends the mission and whose stdout is the summary.
     #[serde(default)]
     pub main: bool,
+    /// A command the node runs under, as ROS 2 launch's `prefix` (e.g. `["ip", "netns",
+    /// "exec", "glo-uav{uav}"]` to run each gateway in its own network namespace); `{config}`
+    /// and `{uav}` are replaced. It must exec the node (keep its pid), so that the supervisor
+    /// stops the node itself.
+    #[serde(default)]
+    pub prefix: Vec<String>,
 }
 
 /// The whole suite.
@@ -337,9 +343,18 @@ pub fn plan(
             if n.main {
                 args.extend(main_args.iter().cloned());
             }
+            let (program, args) = match n.prefix.split_first() {
+                None => (program.clone(), args),
+                Some((wrapper, before)) => {
+                    let mut all: Vec<String> = before.iter().map(|a| sub(a)).collect();
+                    all.push(program.display().to_string());
+                    all.extend(args);
+                    (PathBuf::from(sub(wrapper)), all)
+                }
+            };
             out.push(Process {
                 name: sub(&n.name),
-                program: program.clone(),
+                program,
                 args,
                 role: if n.main { Role::Main } else { Role::Node },
             });
@@ -806,6 +821,38 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("sim_node not found"), "{e}");
+    }
+
+    #[test]
+    fn a_node_with_a_prefix_runs_under_it() {
+        let s = SuiteSpec::parse(
+            "[[node]]\nname='sim'\nexecutable='sim_node'\nmain=true\nargs=['--config','{config}']\n\
+             [[node]]\nname='gateway_{uav}'\nexecutable='gateway_node'\nper_uav=true\n\
+             args=['--uav','{uav}']\nprefix=['ip','netns','exec','glo-uav{uav}']\n",
+            "p.toml",
+        )
+        .unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        for b in ["sim_node", "gateway_node"] {
+            std::fs::write(tmp.path().join(b), "").unwrap();
+        }
+        let cfg = tmp.path().join("c.toml");
+        let p = plan(&s, &Binaries::only_in(tmp.path()), &cfg, 2, &[]).unwrap();
+        assert_eq!(p[0].program, tmp.path().join("sim_node"));
+        assert_eq!(p[0].args, ["--config", cfg.to_str().unwrap()]);
+        let gw = tmp.path().join("gateway_node");
+        assert_eq!(p[2].program, PathBuf::from("ip"));
+        assert_eq!(
+            p[2].args,
+            [
+                "netns",
+                "exec",
+                "glo-uav1",
+                gw.to_str().unwrap(),
+                "--uav",
+                "1"
+            ]
+        );
     }
 
     #[test]
