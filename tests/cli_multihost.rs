@@ -118,7 +118,10 @@ impl Hosts {
         let text = text
             .replace("\"glo-h0\"", &format!("\"{}\"", self.host(0)))
             .replace("\"glo-g{uav}\"", &format!("\"{}g{{uav}}\"", self.tag));
-        assert!(!text.contains("\"glo-"), "a namespace of suite_hosts.toml was not replaced");
+        assert!(
+            !text.contains("\"glo-"),
+            "a namespace of suite_hosts.toml was not replaced"
+        );
         let p = dir.join("suite.toml");
         std::fs::write(&p, text).unwrap();
         p

@@ -464,3 +464,58 @@ def test_cyclone_gateway_flies_the_uav(binaries, cyclone, tmp_path):
     }, summary["dropped"]
     assert "inputs were refused during the mission" in log_of(tmp_path, "sim")
     print(f"\nCyclone flew {GW_STEPS} steps as gateway 0 ({time.monotonic() - t0:.1f} s): {flown}")
+
+
+def test_mavros_names_by_remapping(binaries, cyclone, tmp_path):
+    """The suite under MAVROS's topic names with no code, only ROS 2 remapping rules
+    (`--ros-args -r`) in a suite description: each gateway publishes its setpoints on
+    /uavN/mavros/setpoint_position/local (MAVROS's setpoint input for a vehicle in namespace
+    uavN) and the sim, playing the vehicle, reads them there. A Cyclone reader on the MAVROS name
+    sees every setpoint (geometry_msgs/PoseStamped, frame `map`, ENU), nothing is left on the
+    old name, and the mission still equals `glo episode`."""
+    domain = 152
+    mavros = [f"/uav{u}/mavros/setpoint_position/local" for u in range(2)]
+    sim_rules = [x for u in range(2) for x in ("-r", f"/uav{u}/setpoint:={mavros[u]}")]
+    suite = tmp_path / "suite.toml"
+    suite.write_text(
+        "[[node]]\nname = 'sim'\nexecutable = 'sim_node'\nmain = true\n"
+        f"args = ['--config', '{{config}}', '--ros-args', {', '.join(repr(a) for a in sim_rules)}]\n"
+        "[[node]]\nname = 'association'\nexecutable = 'association_node'\nargs = ['--config', '{config}']\n"
+        "[[node]]\nname = 'gateway_{uav}'\nexecutable = 'gateway_node'\nper_uav = true\n"
+        "args = ['--config', '{config}', '--uav', '{uav}', '--ros-args', '-r',"
+        " '/uav{uav}/setpoint:=/uav{uav}/mavros/setpoint_position/local']\n"
+    )
+    ep = subprocess.run(
+        [binaries["glo"], "episode", "--policy", "heuristic", *SCENARIO, "--json"],
+        cwd=ROOT, capture_output=True, text=True, env=node_env(), timeout=60,
+    )
+    assert ep.returncode == 0, ep.stderr
+    episode = json.loads(ep.stdout)
+    dp = cyclone(domain)
+    remapped = [Inbox(dp, "rt" + m, idl.PoseStamped) for m in mavros]
+    old = Inbox(dp, "rt/uav0/setpoint", idl.PoseStamped)
+    mission = start(
+        [binaries["glo"], "mission", "--policy", "heuristic", *SCENARIO, "--domain-id", domain,
+         "--json", "--suite", suite, "--step-timeout-s", "20", "--timeout-s", "50"],
+        tmp_path, "mission",
+    )
+    t0 = time.monotonic()
+    try:
+        while mission.poll() is None:
+            assert time.monotonic() - t0 < 55, "the mission took more than 55 s"
+            for b in (*remapped, old):
+                b.poll()
+            time.sleep(0.005)
+        for b in (*remapped, old):
+            b.poll()
+    finally:
+        stop(mission)
+    assert mission.returncode == 0, log_of(tmp_path, "mission")
+    summary = json.loads((tmp_path / "mission.out").read_text())
+    for k in ("ee_mbit_per_j", "ee_global_mbit_per_j", "reward_sum", "associated_mean", "arrived"):
+        assert close(summary[k], episode[k]), (k, summary[k], episode[k])
+    for u, box in enumerate(remapped):
+        steps = sorted({step_of(s.header) for s in box.samples})
+        assert steps == list(range(400)), f"uav{u}: setpoints of {len(steps)} steps on {mavros[u]}"
+        assert all(s.header.frame_id == "map" for s in box.samples)
+    assert old.samples == [], "setpoints still published under /uav0/setpoint"

@@ -80,6 +80,13 @@ where
     T: Into<OsString> + Clone,
 {
     glo_ros::logging::init();
+    let args = match ros_args(args.into_iter().map(Into::into).collect()) {
+        Ok(a) => a,
+        Err(e) => {
+            let _ = writeln!(std::io::stderr(), "error: {e}");
+            return 2;
+        }
+    };
     let cli = match C::try_parse_from(args) {
         Ok(c) => c,
         Err(e) => {
@@ -97,7 +104,97 @@ where
     }
 }
 
+/// The command line with ROS 2's `--ros-args ... [--]` section turned into the node's own
+/// flags: `-r`/`--remap FROM:=TO` becomes `--remap FROM:=TO`; any other ROS argument is refused
+/// by name (parameters come from the config file, logging from RUST_LOG).
+fn ros_args(args: Vec<OsString>) -> Result<Vec<OsString>, String> {
+    let mut out = Vec::with_capacity(args.len());
+    let mut it = args.into_iter();
+    while let Some(a) = it.next() {
+        if a != "--ros-args" {
+            out.push(a);
+            continue;
+        }
+        while let Some(r) = it.next() {
+            if r == "--" {
+                break;
+            }
+            if r == "--ros-args" {
+                continue;
+            }
+            let rs = r.to_string_lossy().into_owned();
+            let rule = if rs == "-r" || rs == "--remap" {
+                it.next()
+                    .ok_or_else(|| format!("--ros-args {rs} needs a FROM:=TO rule"))?
+            } else if let Some(rule) = rs.strip_prefix("--remap=") {
+                OsString::from(rule)
+            } else {
+                return Err(format!(
+                    "--ros-args {rs}: only remapping rules (-r FROM:=TO) are supported; \
+                     parameters come from --config, logging from RUST_LOG"
+                ));
+            };
+            out.push("--remap".into());
+            out.push(rule);
+        }
+    }
+    Ok(out)
+}
+
 /// The `ExitCode` of a status from [`Node::status_from`].
 fn exit_code(status: u8) -> ExitCode {
     ExitCode::from(status)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn os(v: &[&str]) -> Vec<OsString> {
+        v.iter().map(OsString::from).collect()
+    }
+
+    #[test]
+    fn ros_args_become_the_nodes_remap_flags() {
+        let got = ros_args(os(&[
+            "gateway_node",
+            "--uav",
+            "0",
+            "--ros-args",
+            "-r",
+            "/uav0/setpoint:=/mavros/setpoint_position/local",
+            "--remap",
+            "a:=b",
+            "--remap=c:=d",
+            "--",
+            "--policy",
+            "heuristic",
+        ]))
+        .unwrap();
+        assert_eq!(
+            got,
+            os(&[
+                "gateway_node",
+                "--uav",
+                "0",
+                "--remap",
+                "/uav0/setpoint:=/mavros/setpoint_position/local",
+                "--remap",
+                "a:=b",
+                "--remap",
+                "c:=d",
+                "--policy",
+                "heuristic",
+            ])
+        );
+        // Without --ros-args nothing changes; a ROS argument the nodes do not take is named.
+        assert_eq!(
+            ros_args(os(&["x", "-r", "1"])).unwrap(),
+            os(&["x", "-r", "1"])
+        );
+        let e = ros_args(os(&["x", "--ros-args", "-p", "a:=1"])).unwrap_err();
+        assert!(e.contains("--ros-args -p") && e.contains("--config"), "{e}");
+        let e = ros_args(os(&["x", "--ros-args", "-r"])).unwrap_err();
+        assert!(e.contains("needs a FROM:=TO"), "{e}");
+    }
 }

@@ -276,6 +276,11 @@ pub struct NodeArgs {
     /// else the config file's, else 0.
     #[arg(long, value_name = "HEX", env = "GLO_MISSION_ID")]
     pub mission_id: Option<glo_ros::mission::MissionId>,
+    /// Remap a topic (repeatable), as ROS 2's `--ros-args -r FROM:=TO`, which is accepted too:
+    /// e.g. `-r /uav0/setpoint:=/mavros/setpoint_position/local`. Names are fully qualified
+    /// or relative to the suite namespace.
+    #[arg(long, value_name = "FROM:=TO")]
+    pub remap: Vec<glo_ros::topics::Remap>,
 }
 
 /// The settings every node resolves from its flags and config file.
@@ -287,6 +292,15 @@ pub struct Resolved {
     pub domain_id: u16,
     pub loopback: bool,
     pub mission: glo_ros::mission::MissionId,
+    /// Topic remapping rules (`--remap`, `--ros-args -r`).
+    pub remaps: Vec<glo_ros::topics::Remap>,
+}
+
+impl Resolved {
+    /// The suite's topics under the resolved namespace, remapped, for `steps` steps.
+    pub fn topics(&self, steps: usize) -> Result<glo_ros::topics::Topics> {
+        Ok(glo_ros::topics::Topics::new(&self.namespace, steps)?.with_remaps(&self.remaps)?)
+    }
 }
 
 impl NodeArgs {
@@ -318,6 +332,7 @@ impl NodeArgs {
                     .map_err(|e| anyhow::anyhow!("config [suite] mission_id: {e}"))?,
                 (None, None) => glo_ros::mission::MissionId::default(),
             },
+            remaps: self.remap.clone(),
             scenario,
             file,
         })

@@ -252,6 +252,52 @@ pub struct Topics {
     pub namespace: String,
     /// The mission's number of steps T.
     pub steps: usize,
+    /// Remapping rules, fully qualified `from` -> `to` (see [`Topics::with_remaps`]).
+    remaps: Vec<(String, TopicName)>,
+}
+
+/// A ROS 2 remapping rule `FROM:=TO` (`--ros-args -r FROM:=TO`): the topic named FROM is used
+/// under the name TO. Names are fully qualified (`/uav0/setpoint`) or relative to the suite
+/// namespace (`uav0/setpoint`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Remap {
+    pub from: String,
+    pub to: String,
+}
+
+impl std::str::FromStr for Remap {
+    type Err = String;
+
+    /// Parses `FROM:=TO`; refuses what ROS 2 allows but the suite does not (node-targeted
+    /// rules `node:FROM:=TO`, private `~` names, the special `__node`/`__ns` keys, which have
+    /// their own flags).
+    fn from_str(rule: &str) -> std::result::Result<Remap, String> {
+        let Some((from, to)) = rule.split_once(":=") else {
+            return Err(format!("remapping rule `{rule}` is not FROM:=TO"));
+        };
+        if from.is_empty() || to.is_empty() {
+            return Err(format!("remapping rule `{rule}` has an empty side"));
+        }
+        if from.contains(':') {
+            return Err(format!(
+                "remapping rule `{rule}`: node-targeted rules (node:FROM:=TO) are not supported"
+            ));
+        }
+        if from.starts_with("__") {
+            return Err(format!(
+                "remapping rule `{rule}`: {from} is not supported (use --namespace for the namespace)"
+            ));
+        }
+        if from.starts_with('~') || to.starts_with('~') {
+            return Err(format!(
+                "remapping rule `{rule}`: private names (~) are not supported"
+            ));
+        }
+        Ok(Remap {
+            from: from.to_string(),
+            to: to.to_string(),
+        })
+    }
 }
 
 impl Topics {
@@ -274,7 +320,34 @@ impl Topics {
         Ok(Topics {
             namespace: ns,
             steps,
+            remaps: Vec::new(),
         })
+    }
+
+    /// These topics with the remapping rules `remaps` applied (the first rule that names a
+    /// topic wins, as in ROS 2); refuses a rule whose names are malformed.
+    pub fn with_remaps(mut self, remaps: &[Remap]) -> Result<Topics> {
+        for r in remaps {
+            let qualify = |n: &str| {
+                let q = if n.starts_with('/') {
+                    n.to_string()
+                } else {
+                    join(&self.namespace, n)
+                };
+                let name = TopicName::parse(q.trim_end_matches('/'))?;
+                name.name().map_err(|source| Error::TopicName {
+                    topic: format!("{q} (in the remapping rule {}:={})", r.from, r.to),
+                    source,
+                })?;
+                Ok::<TopicName, Error>(name)
+            };
+            let from = qualify(&r.from)?.ros();
+            let to = qualify(&r.to)?;
+            if !self.remaps.iter().any(|(f, _)| *f == from) {
+                self.remaps.push((from, to));
+            }
+        }
+        Ok(self)
     }
 
     /// The namespace of UAV `u`: `<ns>/uav<u>`.
@@ -293,9 +366,13 @@ impl Topics {
             Scope::Suite => self.namespace.clone(),
             Scope::Uav => self.uav_namespace(u),
         };
-        TopicName {
+        let name = TopicName {
             namespace,
             base: base.to_string(),
+        };
+        match self.remaps.iter().find(|(from, _)| *from == name.ros()) {
+            Some((_, to)) => to.clone(),
+            None => name,
         }
     }
 
@@ -400,6 +477,62 @@ mod tests {
         assert_eq!(t.setpoint(3).ros(), "/glo/uav3/setpoint");
         assert_eq!(t.clock().ros(), "/clock");
         assert!(Topics::new("/bad name", 400).is_err());
+    }
+
+    #[test]
+    fn remapping_rules_rename_topics_as_ros_2_does() {
+        let r = |s: &str| s.parse::<Remap>();
+        let t = Topics::new("/glo", 400)
+            .unwrap()
+            .with_remaps(&[
+                r("/glo/uav0/setpoint:=/uav0/mavros/setpoint_position/local").unwrap(),
+                // Relative names are under the suite namespace.
+                r("uav1/setpoint:=uav1/sp").unwrap(),
+                r("/clock:=/sim/clock").unwrap(),
+                // A later rule for the same topic does not override the first.
+                r("/glo/uav0/setpoint:=/other").unwrap(),
+            ])
+            .unwrap();
+        assert_eq!(t.setpoint(0).ros(), "/uav0/mavros/setpoint_position/local");
+        assert_eq!(
+            t.setpoint(0).dds(),
+            "rt/uav0/mavros/setpoint_position/local"
+        );
+        assert_eq!(t.setpoint(1).ros(), "/glo/uav1/sp");
+        assert_eq!(t.clock().ros(), "/sim/clock");
+        // Everything else keeps its name, and the table's QoS stays with the topic.
+        assert_eq!(t.pose(0).ros(), "/glo/uav0/pose");
+        assert_eq!(
+            t.setpoint(0).qos,
+            Topics::new("/", 400).unwrap().setpoint(0).qos
+        );
+        assert_eq!(
+            t.all(2)
+                .iter()
+                .filter(|a| a.name.ros().contains("mavros"))
+                .count(),
+            1
+        );
+        // Malformed and unsupported rules are named.
+        for (bad, why) in [
+            ("/a", "not FROM:=TO"),
+            (":=/b", "empty side"),
+            ("gateway:/a:=/b", "node-targeted"),
+            ("__ns:=/x", "use --namespace"),
+            ("~/a:=/b", "private names"),
+        ] {
+            let e = r(bad).unwrap_err();
+            assert!(e.contains(why), "{bad}: {e}");
+        }
+        let e = Topics::new("/", 400)
+            .unwrap()
+            .with_remaps(&[r("/uav0/setpoint:=/bad name").unwrap()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("/bad name") && e.contains("remapping rule"),
+            "{e}"
+        );
     }
 
     #[test]

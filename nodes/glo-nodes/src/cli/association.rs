@@ -11,7 +11,6 @@ use anyhow::Result;
 use clap::Parser;
 use glo_model::Model;
 use glo_ros::dds;
-use glo_ros::topics::Topics;
 
 #[derive(Parser)]
 #[command(
@@ -43,7 +42,7 @@ pub(super) fn run(cli: Cli) -> Result<()> {
     // The suite's one scenario: as the gateways resolve it (a policy card's when [gateway]
     // policy is an ONNX file and no scenario file is given).
     let model = Arc::new(Model::new(r.scenario.load_for(&r.policy(None)?)?)?);
-    let topics = Topics::new(&r.namespace, model.steps())?;
+    let topics = r.topics(model.steps())?;
     dds::run_node(
         r.domain_id,
         r.loopback,

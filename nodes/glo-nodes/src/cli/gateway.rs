@@ -16,7 +16,6 @@ use glo_model::policy::builtin_agent;
 use glo_model::{AgentPolicy, Model};
 use glo_policy::{BackendChoice, OnnxPolicy};
 use glo_ros::dds;
-use glo_ros::topics::Topics;
 
 /// The target of this node's own log lines: the binary's name, as when this code was its `main`
 /// (so that `RUST_LOG=gateway_node=debug` still selects them).
@@ -178,7 +177,7 @@ pub(super) fn run(cli: Cli) -> Result<()> {
         }
         None => None,
     };
-    let topics = Topics::new(&r.namespace, model.steps())?;
+    let topics = r.topics(model.steps())?;
     dds::run_node(
         r.domain_id,
         r.loopback,

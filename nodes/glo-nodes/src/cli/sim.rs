@@ -14,7 +14,6 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use glo_model::Model;
 use glo_ros::dds;
-use glo_ros::topics::Topics;
 
 #[derive(Parser)]
 #[command(
@@ -116,7 +115,7 @@ pub(super) fn run(cli: Cli) -> Result<()> {
         },
         mission: r.mission,
     };
-    let topics = Topics::new(&r.namespace, model.steps())?;
+    let topics = r.topics(model.steps())?;
     let report = dds::run_node(
         r.domain_id,
         r.loopback,
