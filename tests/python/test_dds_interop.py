@@ -393,6 +393,11 @@ def test_cyclone_gateway_flies_the_uav(binaries, cyclone, tmp_path):
     # setpoints must never fly the UAV.
     stranger = cyclone(domain)
     stranger_sp = DataWriter(stranger, Topic(stranger, "rt/uav0/setpoint", idl.PoseStamped), qos=WRITER_QOS)
+    # Gateway 0's heartbeat topic (heartbeat QoS: best effort, volatile, keep last 1), on which
+    # only gateway 0 may beat.
+    hb_qos = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(1),
+                 Policy.DataRepresentation(use_cdrv0_representation=True))
+    gw_heartbeat = DataWriter(dp, Topic(dp, "rt/uav0/gateway_heartbeat", idl.Heartbeat), qos=hb_qos)
 
     t0 = time.monotonic()
     common = [*GW_SCENARIO, "--domain-id", domain, "--loopback", "--mission-id", f"{MISSION:x}"]
@@ -416,6 +421,8 @@ def test_cyclone_gateway_flies_the_uav(binaries, cyclone, tmp_path):
                 setpoint.write(pose_msg(t, math.nan, ny))            # not finite
                 setpoint.write(pose_msg(t, nx, ny, frame="odom"))    # not in frame `map`
                 setpoint.write(pose_msg(t, nx, ny, stamp=(0, 750_000_000)))  # no step's sim time
+                for seq in range(3):  # gateway 1's heartbeat on gateway 0's topic (best effort)
+                    gw_heartbeat.write(idl.Heartbeat(mission=MISSION, node="gateway", uav=1, seq=seq))
                 lora.write(lora_msg(t, sf, tp))
                 late = pose.wait_for(lambda m: step_of(m.header) == t + 1, 1.5, procs)
                 assert late is None, "the sim completed step 1 on refused setpoints"
@@ -458,7 +465,12 @@ def test_cyclone_gateway_flies_the_uav(binaries, cyclone, tmp_path):
     assert summary["mission"] == f"{MISSION:016x}"
     # Each drop is counted under its topic: the refused ones, the other mission's LoRa
     # configuration, and the stranger's setpoint, which waited for a voucher that never came.
-    assert summary["dropped"] == {
+    # The forged heartbeats are best effort: at least one arrived, none was taken.
+    dropped = dict(summary["dropped"])
+    forged = dropped.pop("/uav0/gateway_heartbeat", {})
+    assert list(forged) == ["refused"] and 1 <= forged["refused"] <= 3, summary["dropped"]
+    assert summary["gateways"]["events"] == [], summary["gateways"]
+    assert dropped == {
         "/uav0/lora_config": {"other_mission": 1, "refused": 1},
         "/uav0/setpoint": {"refused": 3, "unvouched": 1},
     }, summary["dropped"]
