@@ -14,6 +14,9 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
+mod common;
+use common::{assert_equals_episode, json_of};
+
 fn glo() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_glo"));
     c.env("RUST_BACKTRACE", "0")
@@ -34,16 +37,6 @@ fn node(name: &str) -> Command {
     c
 }
 
-fn json_of(out: std::process::Output, what: &str) -> Value {
-    assert!(
-        out.status.success(),
-        "{what} failed ({:?}):\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
-}
-
 fn episode(seed: &str) -> Value {
     json_of(
         glo()
@@ -53,27 +46,6 @@ fn episode(seed: &str) -> Value {
             .unwrap(),
         "glo episode",
     )
-}
-
-/// The summary's numbers that `glo episode` also gives, to 1e-9 relative.
-fn assert_equals_episode(mission: &Value, episode: &Value) {
-    for k in [
-        "ee_mbit_per_j",
-        "ee_global_mbit_per_j",
-        "ee_sys_sum_bit_per_j",
-        "associated_mean",
-        "decoded_mean",
-        "reward_sum",
-        "collisions",
-        "arrived",
-        "steps",
-    ] {
-        let (a, b) = (mission[k].as_f64().unwrap(), episode[k].as_f64().unwrap());
-        assert!(
-            (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
-            "{k}: mission {a} vs episode {b}"
-        );
-    }
 }
 
 /// The drop kinds of a summary's `dropped`, over all topics, with their totals.

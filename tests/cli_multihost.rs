@@ -14,7 +14,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use serde_json::Value;
+mod common;
+use common::{assert_equals_episode, json_of};
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -153,37 +154,6 @@ fn hosts_or_skip(n: usize, block: u8) -> Option<Hosts> {
             None
         }
         Err(why) => panic!("GLO_REQUIRE_NETNS=1 but no network namespaces: {why}"),
-    }
-}
-
-fn json_of(out: Output, what: &str) -> Value {
-    assert!(
-        out.status.success(),
-        "{what} failed ({:?}):\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
-}
-
-/// The summary's numbers that `glo episode` also gives, to 1e-9 relative.
-fn assert_equals_episode(mission: &Value, episode: &Value) {
-    for k in [
-        "ee_mbit_per_j",
-        "ee_global_mbit_per_j",
-        "ee_sys_sum_bit_per_j",
-        "associated_mean",
-        "decoded_mean",
-        "reward_sum",
-        "collisions",
-        "arrived",
-        "steps",
-    ] {
-        let (a, b) = (mission[k].as_f64().unwrap(), episode[k].as_f64().unwrap());
-        assert!(
-            (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
-            "{k}: mission {a} vs episode {b}"
-        );
     }
 }
 

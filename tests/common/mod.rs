@@ -1,0 +1,35 @@
+//! Helpers shared by the mission tests (`mod common;` in each).
+
+use serde_json::Value;
+
+/// The JSON object a successful command printed; on failure, its exit code and stderr.
+pub fn json_of(out: std::process::Output, what: &str) -> Value {
+    assert!(
+        out.status.success(),
+        "{what} failed ({:?}):\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
+}
+
+/// The summary's numbers that `glo episode` also gives, to 1e-9 relative.
+pub fn assert_equals_episode(mission: &Value, episode: &Value) {
+    for k in [
+        "ee_mbit_per_j",
+        "ee_global_mbit_per_j",
+        "ee_sys_sum_bit_per_j",
+        "associated_mean",
+        "decoded_mean",
+        "reward_sum",
+        "collisions",
+        "arrived",
+        "steps",
+    ] {
+        let (a, b) = (mission[k].as_f64().unwrap(), episode[k].as_f64().unwrap());
+        assert!(
+            (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
+            "{k}: mission {a} vs episode {b}"
+        );
+    }
+}
