@@ -26,3 +26,8 @@ float64[] reward
 bool done
 # Per UAV: whether its gateway was up during the step (a lost gateway serves no ED).
 bool[] gateway_up
+# With a vehicle source (sim_node --vehicle-source mavlink|px4-dds), per UAV: whether its vehicle
+# ended the step outside the area (eqs. 4-5 are checks then, never clamps), and whether its
+# position was lost (no good report for 1 s; the last good one was used). Empty without one.
+bool[] outside_area
+bool[] position_lost

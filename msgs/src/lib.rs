@@ -2,6 +2,7 @@
 //! `glo_msgs` ROS 2 package beside this crate (`msg/*.msg`), plus the standard ROS 2 types the
 //! nodes use (ros2-client ships none of them): `builtin_interfaces/Time`, `std_msgs/Header`,
 //! `geometry_msgs/{Point, Quaternion, Pose, PoseStamped, PoseArray}` and `rosgraph_msgs/Clock`.
+//! [`px4_msgs`] has PX4 v1.16's `px4_msgs` types of its uXRCE-DDS bridge (offboard control).
 //!
 //! Serialised by ros2-client as CDR, these are wire compatible with any ROS 2 peer: field order
 //! and types follow the ROS 2 interface definitions (`tests/python/test_msgs.py` checks every
@@ -272,6 +273,11 @@ pub mod glo_msgs {
         pub done: bool,
         /// Per UAV: whether its gateway was up during the step.
         pub gateway_up: Vec<bool>,
+        /// With a vehicle source: per UAV, whether its vehicle ended the step outside the area.
+        pub outside_area: Vec<bool>,
+        /// With a vehicle source: per UAV, whether its vehicle's position was lost (no good
+        /// report for the lease).
+        pub position_lost: Vec<bool>,
     }
     ros_message!(StepMetrics, "glo_msgs", "StepMetrics");
 
@@ -292,6 +298,8 @@ pub mod glo_msgs {
     }
     ros_message!(Heartbeat, "glo_msgs", "Heartbeat");
 }
+
+pub mod px4_msgs;
 
 /// The `.msg` files of `glo_msgs`, by message name (for bag writers that embed definitions).
 pub const GLO_MSG_FILES: &[(&str, &str)] = &[

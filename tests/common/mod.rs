@@ -14,7 +14,14 @@ pub fn json_of(out: std::process::Output, what: &str) -> Value {
 }
 
 /// The summary's numbers that `glo episode` also gives, to 1e-9 relative.
+#[allow(dead_code)] // not every test binary that shares this module calls it
 pub fn assert_equals_episode(mission: &Value, episode: &Value) {
+    assert_equals_episode_within(mission, episode, 1e-9);
+}
+
+/// The summary's numbers that `glo episode` also gives, to `rel` relative (counts exactly,
+/// as they are integers).
+pub fn assert_equals_episode_within(mission: &Value, episode: &Value, rel: f64) {
     for k in [
         "ee_mbit_per_j",
         "ee_global_mbit_per_j",
@@ -28,7 +35,7 @@ pub fn assert_equals_episode(mission: &Value, episode: &Value) {
     ] {
         let (a, b) = (mission[k].as_f64().unwrap(), episode[k].as_f64().unwrap());
         assert!(
-            (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
+            (a - b).abs() <= rel * a.abs().max(b.abs()),
             "{k}: mission {a} vs episode {b}"
         );
     }

@@ -4,7 +4,9 @@ bytes a ros2-client Publisher sends (the example `msgs/examples/cdr.rs`, through
 `msgs/msg` and rosbags' bundled ROS 2 Jazzy definitions, to the same value field by field;
 rosbags encodes that value to the very same bytes; and the Rust decoder (a Subscription's path)
 reads rosbags' bytes, little and big endian, back to the value. The `.msg` files, the Rust
-types, CMakeLists.txt and `GLO_MSG_FILES` list the same messages."""
+types, CMakeLists.txt and `GLO_MSG_FILES` list the same messages. The same checks hold for PX4
+v1.16's `px4_msgs` types (`glo_msgs::px4_msgs`) against the `.msg` files vendored in
+`third_party/px4_msgs` (package `px4_msgs`)."""
 
 from __future__ import annotations
 
@@ -22,6 +24,8 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 ROOT = Path(__file__).resolve().parents[2]
 MSGS = ROOT / "msgs"
 GLO_TYPES = sorted(f"glo_msgs/msg/{f.stem}" for f in (MSGS / "msg").glob("*.msg"))
+PX4_MSGS = ROOT / "third_party" / "px4_msgs"
+PX4_TYPES = sorted(f"px4_msgs/msg/{f.stem}" for f in PX4_MSGS.glob("*.msg"))
 STD_TYPES = [
     "builtin_interfaces/msg/Time",
     "std_msgs/msg/Header",
@@ -33,8 +37,9 @@ STD_TYPES = [
     "rosgraph_msgs/msg/Clock",
 ]
 CDR_LE_HEADER = b"\x00\x01\x00\x00"  # representation id CDR_LE, options 0
-INTS = {"uint8": (0, 2**8 - 1), "int32": (-(2**31), 2**31 - 1), "uint32": (0, 2**32 - 1),
-        "uint64": (0, 2**64 - 1)}
+INTS = {"int8": (-(2**7), 2**7 - 1), "uint8": (0, 2**8 - 1), "int16": (-(2**15), 2**15 - 1),
+        "uint16": (0, 2**16 - 1), "int32": (-(2**31), 2**31 - 1), "uint32": (0, 2**32 - 1),
+        "int64": (-(2**63), 2**63 - 1), "uint64": (0, 2**64 - 1)}
 
 
 @pytest.fixture(scope="session")
@@ -72,9 +77,19 @@ def glo_typestore(package="glo_msgs", edit=lambda name, text: text):
     return ts
 
 
+def px4_types(package="px4_msgs", edit=lambda name, text: text):
+    """The `.msg` files of third_party/px4_msgs (PX4 v1.16) as `package/msg/NAME`."""
+    types = {}
+    for f in sorted(PX4_MSGS.glob("*.msg")):
+        types.update(get_types_from_msg(edit(f.stem, f.read_text()), f"{package}/msg/{f.stem}"))
+    return types
+
+
 @pytest.fixture(scope="session")
 def typestore():
-    return glo_typestore()
+    ts = glo_typestore()
+    ts.register(px4_types())
+    return ts
 
 
 def decode(cdr, typename, wire: bytes):
@@ -123,6 +138,10 @@ def assert_field(ts, kind, spec, got, want, where):
             ok = isinstance(want, bool) and bool(got) is want
         elif base == "float64":
             ok = isinstance(want, float) and struct.pack("<d", float(got)) == struct.pack("<d", want)
+        elif base == "float32":
+            # serde_json writes an f32 as its shortest decimal; packing both as float32 compares
+            # the bits (-0.0 != 0.0 included).
+            ok = isinstance(want, float) and struct.pack("<f", float(got)) == struct.pack("<f", want)
         elif base in INTS:
             lo, hi = INTS[base]
             ok = type(want) is int and lo <= want <= hi and int(got) == want
@@ -150,7 +169,7 @@ def to_field(ts, kind, spec, v):
     return v
 
 
-@pytest.mark.parametrize("typename", GLO_TYPES + STD_TYPES)
+@pytest.mark.parametrize("typename", GLO_TYPES + STD_TYPES + PX4_TYPES)
 def test_wire_compatible_with_rosbags(typename, samples, typestore, cdr):
     assert len(samples.get(typename, [])) >= 2, f"no samples of {typename}"
     for i, s in enumerate(samples[typename]):
@@ -175,13 +194,20 @@ def test_a_swapped_definition_is_caught(samples, cdr):
         return lambda name, text: text.replace(a, "@").replace(b, a).replace("@", b)
 
     cases = [
-        ("UavStatus", swap("float64 propulsion_power_w", "float64 speed_mps")),  # same type: order
-        ("LoraConfig", swap("uint32 step", "uint8 spreading_factor")),  # different types: layout
+        ("glo", "UavStatus", swap("float64 propulsion_power_w", "float64 speed_mps")),  # same type: order
+        ("glo", "LoraConfig", swap("uint32 step", "uint8 spreading_factor")),  # different types: layout
+        # The same for PX4's types (as package px4_swapped).
+        ("px4", "TrajectorySetpoint", swap("float32 yaw #", "float32 yawspeed #")),  # same type: order
+        ("px4", "VehicleCommand", swap("uint8 source_system", "uint16 source_component")),  # layout
     ]
-    for name, edit in cases:
-        ts = glo_typestore("glo_swapped", edit)
-        typename = f"glo_swapped/msg/{name}"
-        for s in samples[f"glo_msgs/msg/{name}"]:
+    for kind, name, edit in cases:
+        if kind == "glo":
+            ts, pkg = glo_typestore("glo_swapped", edit), "glo_msgs"
+        else:
+            ts, pkg = get_typestore(Stores.ROS2_JAZZY), "px4_msgs"
+            ts.register(px4_types("px4_swapped", edit))
+        typename = f"{kind}_swapped/msg/{name}"
+        for s in samples[f"{pkg}/msg/{name}"]:
             wire = bytes.fromhex(s["cdr_hex"])
             with pytest.raises(Exception):  # noqa: B017 - a rosbags decode error or our AssertionError
                 assert_message(ts, typename, ts.deserialize_cdr(wire, typename), s["value"])
@@ -198,7 +224,10 @@ def test_every_message_has_a_rust_twin(samples):
     """Each `.msg` file of glo_msgs and each standard type the nodes use is sampled, under the
     package and name of its file, and nothing else is."""
     assert GLO_TYPES, "no msg/*.msg files"
-    assert sorted(samples) == sorted(GLO_TYPES + STD_TYPES)
+    assert PX4_TYPES == [f"px4_msgs/msg/{n}" for n in (
+        "OffboardControlMode", "TrajectorySetpoint", "VehicleCommand", "VehicleLocalPosition",
+        "VehicleStatus")]
+    assert sorted(samples) == sorted(GLO_TYPES + STD_TYPES + PX4_TYPES)
     for typename, ss in samples.items():
         package, _, name = typename.split("/")
         for s in ss:

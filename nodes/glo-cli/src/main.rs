@@ -421,6 +421,7 @@ fn mean_summary(s: &[EpisodeSummary]) -> EpisodeSummary {
             .collect(),
         reward_sum: avg(&|x| x.reward_sum),
         collisions: (avg(&|x| x.collisions as f64)).round() as u64,
+        outside_area: (avg(&|x| x.outside_area as f64)).round() as u64,
         arrived: (avg(&|x| x.arrived as f64)).round() as usize,
         steps: s.first().map_or(0, |x| x.steps),
     }

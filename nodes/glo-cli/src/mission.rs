@@ -72,6 +72,25 @@ pub struct MissionArgs {
     /// SITL), and the sim node plays the autopilots (PX4's offboard handshake, its kinematics).
     #[arg(long, value_name = "udpin:HOST:PORT")]
     mavlink: Option<String>,
+    /// Close the loop through autopilots: start `vehicle_node` (one stand-in PX4 per UAV, with
+    /// --vehicle-dynamics) and take the UAVs' positions from the vehicles (`sim_node
+    /// --vehicle-source`). `mavlink`: the gateways stream setpoints to the vehicles at --mavlink
+    /// (default udpin:127.0.0.1:14540, port + N) and the vehicles send their telemetry to the
+    /// sim on that port + 60 + N. `px4-dds`: PX4's uXRCE-DDS topics (px4_msgs v1.16), as
+    /// --px4-dds. Lock step on the vehicles' sim time unless --realtime.
+    #[arg(long, value_name = "mavlink|px4-dds")]
+    vehicle: Option<String>,
+    /// Fly the suite through PX4's ROS 2 interface: gateways with --px4-dds, stand-in PX4s on
+    /// /fmu/in and /fmu/out (the same as --vehicle px4-dds).
+    #[arg(long)]
+    px4_dds: bool,
+    /// How the stand-in vehicles fly (--vehicle): ideal (exactly onto each setpoint), mild,
+    /// rough (see `vehicle_node --help`), or FILE.toml.
+    #[arg(long, value_name = "PRESET|FILE.toml", default_value = "ideal")]
+    vehicle_dynamics: String,
+    /// Seed of the stand-in vehicles' wind gusts and position noise.
+    #[arg(long, value_name = "S", default_value_t = 0)]
+    vehicle_seed: u64,
     /// MAVLink 2 signing key file for both ends (64 hex digits, or a passphrase).
     #[arg(long, value_name = "FILE")]
     mavlink_signing_key: Option<PathBuf>,
@@ -192,8 +211,69 @@ pub fn mission(args: MissionArgs) -> Result<()> {
     let mission = args
         .mission_id
         .unwrap_or_else(glo_ros::mission::MissionId::random);
-    let vehicle = match &args.mavlink {
-        Some(url) => {
+    let closed_loop = match (args.vehicle.as_deref(), args.px4_dds) {
+        (None, false) => None,
+        (Some("px4-dds"), _) | (None, true) => Some("px4-dds"),
+        (Some("mavlink"), false) => Some("mavlink"),
+        (Some("mavlink"), true) => bail!("--vehicle mavlink and --px4-dds: choose one"),
+        (Some(other), _) => bail!("--vehicle `{other}`: use mavlink or px4-dds"),
+    };
+    if closed_loop.is_some() {
+        // Checked here, so that a bad preset or file fails before any node starts.
+        glo_nodes::cli::vehicle::dynamics(&args.vehicle_dynamics, args.vehicle_seed)?;
+    }
+    let gateway_mavlink = match closed_loop {
+        Some("mavlink") => Some(
+            args.mavlink
+                .clone()
+                .unwrap_or_else(|| "udpin:127.0.0.1:14540".to_string()),
+        ),
+        Some(_) => None,
+        None => args.mavlink.clone(),
+    };
+    let udp_port = |url: &str| -> Result<u16> {
+        let rest = url.strip_prefix("udpin:").with_context(|| {
+            format!("--mavlink {url}: the stand-in vehicles speak UDP only: use udpin:HOST:PORT")
+        })?;
+        let (_, port) = rest
+            .rsplit_once(':')
+            .with_context(|| format!("--mavlink {url} has no :PORT"))?;
+        port.parse::<u16>()
+            .with_context(|| format!("--mavlink {url}: bad port"))
+    };
+    let (vehicle_file, vehicle_url) = match (closed_loop, &gateway_mavlink) {
+        (Some("mavlink"), Some(url)) => {
+            let port = udp_port(url)?;
+            let telemetry = port
+                .checked_add(60)
+                .context("--mavlink: the telemetry port (+ 60) is out of range")?;
+            (
+                glo_nodes::config::VehicleFile {
+                    mavlink: Some(format!("udpout:127.0.0.1:{port}")),
+                    telemetry: Some(format!("udpout:127.0.0.1:{telemetry}")),
+                    px4_dds: Some(false),
+                    dynamics: Some(args.vehicle_dynamics.clone()),
+                    dynamics_seed: Some(args.vehicle_seed),
+                    lockstep: Some(!args.realtime),
+                },
+                Some(format!("udpin:127.0.0.1:{telemetry}")),
+            )
+        }
+        (Some(_), _) => (
+            glo_nodes::config::VehicleFile {
+                px4_dds: Some(true),
+                dynamics: Some(args.vehicle_dynamics.clone()),
+                dynamics_seed: Some(args.vehicle_seed),
+                lockstep: Some(!args.realtime),
+                ..Default::default()
+            },
+            None,
+        ),
+        (None, _) => (glo_nodes::config::VehicleFile::default(), None),
+    };
+    let vehicle = match (&args.mavlink, closed_loop) {
+        (_, Some(_)) => None,
+        (Some(url), None) => {
             let rest = url.strip_prefix("udpin:").with_context(|| {
                 format!("--mavlink {url}: the sim node plays the vehicles over UDP only: use udpin:HOST:PORT")
             })?;
@@ -202,7 +282,7 @@ pub fn mission(args: MissionArgs) -> Result<()> {
                 .with_context(|| format!("--mavlink {url} has no :PORT"))?;
             Some(format!("udpout:127.0.0.1:{port}"))
         }
-        None => None,
+        (None, None) => None,
     };
     let signing_key = args
         .mavlink_signing_key
@@ -222,13 +302,18 @@ pub fn mission(args: MissionArgs) -> Result<()> {
             mission_id: Some(mission.to_string()),
             mavlink_vehicle: vehicle,
             mavlink_signing_key: signing_key,
+            vehicle_source: closed_loop.map(str::to_string),
+            vehicle_url,
+            lockstep: closed_loop.map(|_| !args.realtime),
         },
         gateway: GatewayFile {
             policy: Some(policy.to_arg()),
             onnx_backend: Some(args.onnx_backend.to_string()),
-            mavlink: args.mavlink.clone(),
-            autopilot: args.mavlink.as_ref().map(|_| "px4".to_string()),
+            autopilot: gateway_mavlink.as_ref().map(|_| "px4".to_string()),
+            mavlink: gateway_mavlink,
+            px4_dds: Some(closed_loop == Some("px4-dds")),
         },
+        vehicle: vehicle_file,
     };
     let config_path = run_dir.join("suite_config.toml");
     std::fs::write(&config_path, toml::to_string(&config)?)
@@ -243,7 +328,11 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         main_args.push("--latency-out".to_string());
         main_args.push(p.display().to_string());
     }
-    let processes = launch::plan(&spec, &bins, &config_path, model.n_uavs(), &main_args)?;
+    let mut processes = launch::plan(&spec, &bins, &config_path, model.n_uavs(), &main_args)?;
+    if closed_loop.is_some() {
+        // The vehicles first: they are the autopilots the gateways and the sim talk to.
+        processes.insert(0, launch::vehicle_process(&bins, &config_path)?);
+    }
     tracing::info!(
         uavs = model.n_uavs(),
         eds = model.n_eds(),
@@ -292,6 +381,9 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         o.insert("mission".into(), serde_json::json!(isolation.mission));
         o.insert("dropped".into(), isolation.dropped.clone());
         o.insert("gateways".into(), isolation.gateways.clone());
+        if let Some(v) = &isolation.vehicles {
+            o.insert("vehicles".into(), v.clone());
+        }
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         crate::print_table(&policy_name, &model, 1, &summary);
@@ -306,6 +398,16 @@ pub fn mission(args: MissionArgs) -> Result<()> {
             "gateway losses and rejoins",
             isolation.gateway_line()
         );
+        if let Some(v) = &isolation.vehicles {
+            println!(
+                "{:<34} {} (lost steps {}, refused reports {}, outside the area {})",
+                "vehicle positions from",
+                v["source"].as_str().unwrap_or("?"),
+                v["lost_steps"],
+                v["refused_reports"],
+                summary.outside_area
+            );
+        }
     }
     Ok(())
 }
@@ -318,6 +420,9 @@ struct Isolation {
     dropped: serde_json::Value,
     /// Steps flown with each gateway up, and the losses and rejoins.
     gateways: serde_json::Value,
+    /// With a vehicle source: the source, lost steps, refused reports, losses and returns.
+    #[serde(default)]
+    vehicles: Option<serde_json::Value>,
 }
 
 impl Isolation {

@@ -1,4 +1,4 @@
-//! `glo node sim|association|gateway ARGS...` (hidden from `glo --help`): one node of the suite
+//! `glo node sim|association|gateway|vehicle ARGS...` (hidden from `glo --help`): one node of the suite
 //! inside `glo`, with the node binary's own command line (`glo_nodes::cli`). `glo mission` runs
 //! a node this way when its binary is not beside `glo` (see `mission::launch::plan`), so that
 //! `cargo run -- mission`, which builds only `glo`, flies a whole mission.
@@ -12,7 +12,7 @@ use glo_nodes::cli::Node;
 #[derive(Args)]
 pub struct NodeArgs {
     /// The node.
-    #[arg(value_name = "sim|association|gateway", value_parser = ["sim", "association", "gateway"])]
+    #[arg(value_name = "sim|association|gateway|vehicle", value_parser = ["sim", "association", "gateway", "vehicle"])]
     node: String,
     /// The node's own arguments, passed to it untouched (`glo node sim --help` lists them).
     #[arg(

@@ -239,6 +239,9 @@ pub struct StepMetrics {
     pub ee_global: f64,
     /// D_safe,u[t].
     pub collision: Vec<bool>,
+    /// Whether UAV u ended the step outside the area (eqs. 4-5). The model's own moves are
+    /// clipped to the area, so only a flown step (`Env::step_flown`) can set it.
+    pub outside_area: Vec<bool>,
     /// d_cs,u after the move, m.
     pub d_cs_m: Vec<f64>,
     /// Xi_u after the move.
@@ -264,6 +267,7 @@ impl StepMetrics {
             returning: vec![false; n_uavs],
             links: LinkMetrics::new(n_uavs, n_eds),
             collision: vec![false; n_uavs],
+            outside_area: vec![false; n_uavs],
             d_cs_m: vec![0.0; n_uavs],
             arrived: vec![false; n_uavs],
             reward: vec![0.0; n_uavs],
@@ -293,6 +297,9 @@ pub struct EpisodeSummary {
     pub reward_sum: f64,
     /// Number of (UAV, step) safety-distance violations.
     pub collisions: u64,
+    /// Number of (UAV, step) ends outside the area (only flown steps can have any).
+    #[serde(default)]
+    pub outside_area: u64,
     /// UAVs within the arrival radius of the CS at t = T.
     pub arrived: usize,
     pub steps: usize,
@@ -376,6 +383,7 @@ struct SummaryAcc {
     associated_per_uav: Vec<f64>,
     reward_sum: f64,
     collisions: u64,
+    outside_area: u64,
     arrived: usize,
     steps: usize,
 }
@@ -401,6 +409,7 @@ impl SummaryAcc {
         self.decoded_sum += l.decoded.iter().map(|&a| f64::from(a)).sum::<f64>();
         self.reward_sum += m.team_reward;
         self.collisions += m.collision.iter().filter(|&&c| c).count() as u64;
+        self.outside_area += m.outside_area.iter().filter(|&&c| c).count() as u64;
         self.steps += 1;
         if m.done {
             self.arrived = m.arrived.iter().filter(|&&a| a).count();
@@ -419,10 +428,23 @@ impl SummaryAcc {
             associated_mean_per_uav: self.associated_per_uav.iter().map(|a| a / n).collect(),
             reward_sum: self.reward_sum,
             collisions: self.collisions,
+            outside_area: self.outside_area,
             arrived: self.arrived,
             steps: self.steps,
         }
     }
+}
+
+/// What one UAV's vehicle flew during a step (`Env::step_flown`): where it ended, its
+/// measured ground speed, and the SF and TP indices its gateway commanded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlownStep {
+    /// q_u[t+1], map frame, m.
+    pub pos: Vector2<f64>,
+    /// Measured horizontal ground speed during the step, m/s (eq. 24's V).
+    pub speed_mps: f64,
+    pub sf: usize,
+    pub tp: usize,
 }
 
 /// One environment: the state of one episode and the buffers to step it without allocating.
@@ -541,16 +563,7 @@ impl Env {
     pub fn step(&mut self, actions: &[Action]) -> Result<&StepMetrics, ModelError> {
         let m = Arc::clone(&self.model);
         let n = m.n_uavs();
-        if actions.len() != n {
-            return Err(ModelError::Shape {
-                what: "actions (one per UAV)",
-                expected: n,
-                got: actions.len(),
-            });
-        }
-        if self.t >= m.steps() {
-            return Err(ModelError::EpisodeOver(self.t));
-        }
+        self.check_steppable("actions (one per UAV)", actions.len())?;
         for (u, a) in actions.iter().enumerate() {
             m.actions.check(u, a)?;
         }
@@ -573,6 +586,106 @@ impl Env {
             }
         }
         // 1. Links of step t (eqs. 18-22).
+        self.links_of_step();
+        // 2. Moves (eqs. 1-7, 24).
+        let last = &mut self.last;
+        m.mobility.move_uavs(
+            &mut self.pos,
+            &last.direction_idx,
+            &mut last.speed_idx,
+            &mut last.collision,
+        );
+        for u in 0..n {
+            let s = last.speed_idx[u];
+            last.speed_mps[u] = m.mobility.speeds_mps[s];
+            last.p_prop_w[u] = m.mobility.power_w[s];
+            last.outside_area[u] = false;
+        }
+        self.finish_step();
+        Ok(&self.last)
+    }
+
+    /// Steps the episode with what the vehicles flew instead of the model's moves (a vehicle
+    /// source drives the sim): each UAV's position at the end of the step and its measured
+    /// ground speed, with its SF and TP indices. The links of step t are those of `step`
+    /// (eqs. 18-22); propulsion is eq. 24 at the measured speed; the constraints are checks,
+    /// never clamps: `collision` (D_safe, eq. 6) and `outside_area` (eqs. 4-5) say what the
+    /// vehicles did. No return-to-home move is flown for them (their gateways command it).
+    pub fn step_flown(&mut self, flown: &[FlownStep]) -> Result<&StepMetrics, ModelError> {
+        let m = Arc::clone(&self.model);
+        self.check_steppable("flown steps (one per UAV)", flown.len())?;
+        let mid = m.mobility.directions_rad.len() / 2;
+        for (u, f) in flown.iter().enumerate() {
+            m.actions.check(
+                u,
+                &Action {
+                    direction: mid,
+                    speed: 0,
+                    sf: f.sf,
+                    tp: f.tp,
+                },
+            )?;
+            if !(f.pos.x.is_finite() && f.pos.y.is_finite()) {
+                return Err(ModelError::BadPosition {
+                    what: "flown UAV",
+                    index: u,
+                    x: f.pos.x,
+                    y: f.pos.y,
+                });
+            }
+            if !(f.speed_mps.is_finite() && f.speed_mps >= 0.0) {
+                return Err(ModelError::BadSpeed {
+                    uav: u,
+                    value: f.speed_mps,
+                });
+            }
+        }
+        let last = &mut self.last;
+        last.t = self.t;
+        last.pos.copy_from_slice(&self.pos);
+        for (u, f) in flown.iter().enumerate() {
+            last.direction_idx[u] = mid;
+            last.speed_idx[u] = 0;
+            last.sf_idx[u] = m.effective_sf(f.sf);
+            last.tp_idx[u] = m.effective_tp(f.tp);
+            last.returning[u] = false;
+        }
+        self.links_of_step();
+        let area = m.mobility.area;
+        let last = &mut self.last;
+        for (u, f) in flown.iter().enumerate() {
+            self.pos[u] = f.pos;
+            last.speed_mps[u] = f.speed_mps;
+            last.p_prop_w[u] = crate::propulsion::power(&m.scenario.propulsion, f.speed_mps);
+            last.collision[u] = false;
+            last.outside_area[u] =
+                !((0.0..=area[0]).contains(&f.pos.x) && (0.0..=area[1]).contains(&f.pos.y));
+        }
+        self.finish_step();
+        Ok(&self.last)
+    }
+
+    /// Refuses a step with `got` inputs (`what`) for U UAVs, or after the episode's end.
+    fn check_steppable(&self, what: &'static str, got: usize) -> Result<(), ModelError> {
+        let n = self.model.n_uavs();
+        if got != n {
+            return Err(ModelError::Shape {
+                what,
+                expected: n,
+                got,
+            });
+        }
+        if self.t >= self.model.steps() {
+            return Err(ModelError::EpisodeOver(self.t));
+        }
+        Ok(())
+    }
+
+    /// The links of step t (eqs. 18-22) with the step's SF and TP indices, the step's EE, and
+    /// A[t] set aside as the one used.
+    fn links_of_step(&mut self) {
+        let m = &*self.model;
+        let last = &mut self.last;
         last.links.compute(
             &m.link,
             self.gains.partial(),
@@ -587,20 +700,19 @@ impl Env {
         if m.scenario.association.scheme == AssociationScheme::Fixed {
             self.assoc.copy_from_slice(&self.assoc_used);
         }
-        // 2. Moves (eqs. 1-7, 24).
-        m.mobility.move_uavs(
-            &mut self.pos,
-            &last.direction_idx,
-            &mut last.speed_idx,
-            &mut last.collision,
-        );
+    }
+
+    /// The rest of a step once the UAVs are at q[t+1] with their speeds and propulsion: the
+    /// safety distance (eq. 6), d_cs and arrival, the rewards (eqs. 28-29), the summary, and
+    /// G[t+1], A[t+1].
+    fn finish_step(&mut self) {
+        let m = Arc::clone(&self.model);
+        let n = m.n_uavs();
+        let last = &mut self.last;
         self.t += 1;
         last.done = self.t == m.steps();
         let d_safe = m.scenario.uav.d_safe_m;
         for u in 0..n {
-            let s = last.speed_idx[u];
-            last.speed_mps[u] = m.mobility.speeds_mps[s];
-            last.p_prop_w[u] = m.mobility.power_w[s];
             self.p_prop[u] = last.p_prop_w[u];
             let close = (0..n).any(|w| w != u && (self.pos[w] - self.pos[u]).norm() < d_safe);
             last.collision[u] |= close;
@@ -659,7 +771,6 @@ impl Env {
         self.acc.add(last, m.scenario.dt());
         // 4. G[t+1], A[t+1].
         self.update_channel();
-        Ok(&self.last)
     }
 
     /// Replaces A[t] with an assignment decided elsewhere (the association node's broadcast):

@@ -86,6 +86,8 @@ pub enum ModelError {
         x: f64,
         y: f64,
     },
+    #[error("flown speed of UAV {uav} is not a finite number >= 0 ({value} m/s)")]
+    BadSpeed { uav: usize, value: f64 },
     #[error("the episode has ended at step {0}: call reset() before stepping again")]
     EpisodeOver(usize),
     #[error("ED {ed} is associated with UAV {uav}, but there are only {n_uavs} UAVs")]

@@ -30,7 +30,7 @@ pub use action::{Action, ActionSpace};
 pub use batch::BatchEnv;
 pub use config::Scenario;
 pub use env::{
-    Env, EpisodeMetric, EpisodeSummary, MetricValue, Model, StepMetrics, EPISODE_METRICS,
+    Env, EpisodeMetric, EpisodeSummary, FlownStep, MetricValue, Model, StepMetrics, EPISODE_METRICS,
 };
 pub use error::{ConfigError, ModelError};
 pub use policy::{AgentPolicy, BuiltinPolicy};

@@ -1043,6 +1043,7 @@ fn episode_metrics_name_their_fields() {
         associated_mean_per_uav: vec![7.5],
         reward_sum: 8.5,
         collisions: 9,
+        outside_area: 12,
         arrived: 10,
         steps: 11,
     };

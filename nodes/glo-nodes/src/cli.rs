@@ -10,6 +10,7 @@
 pub mod association;
 pub mod gateway;
 pub mod sim;
+pub mod vehicle;
 
 use std::ffi::OsString;
 use std::io::Write;
@@ -21,11 +22,13 @@ pub enum Node {
     Sim,
     Association,
     Gateway,
+    /// The stand-in autopilots (not part of every suite: `glo mission --vehicle`).
+    Vehicle,
 }
 
 impl Node {
     /// Every node, in the suite's start order.
-    pub const ALL: [Node; 3] = [Node::Sim, Node::Association, Node::Gateway];
+    pub const ALL: [Node; 4] = [Node::Sim, Node::Association, Node::Gateway, Node::Vehicle];
 
     /// Its name in `glo node NAME`: `sim`, `association`, `gateway`.
     pub fn name(self) -> &'static str {
@@ -33,6 +36,7 @@ impl Node {
             Node::Sim => "sim",
             Node::Association => "association",
             Node::Gateway => "gateway",
+            Node::Vehicle => "vehicle",
         }
     }
 
@@ -42,6 +46,7 @@ impl Node {
             Node::Sim => "sim_node",
             Node::Association => "association_node",
             Node::Gateway => "gateway_node",
+            Node::Vehicle => "vehicle_node",
         }
     }
 
@@ -66,6 +71,7 @@ impl Node {
             Node::Sim => run_main(args, sim::run),
             Node::Association => run_main(args, association::run),
             Node::Gateway => run_main(args, gateway::run),
+            Node::Vehicle => run_main(args, vehicle::run),
         }
     }
 }

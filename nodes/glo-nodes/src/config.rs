@@ -201,6 +201,12 @@ pub struct SuiteFile {
     pub mavlink_vehicle: Option<String>,
     /// MAVLink 2 signing key file of both ends.
     pub mavlink_signing_key: Option<PathBuf>,
+    /// sim_node: where the UAVs' positions come from (model, mavlink, px4-dds).
+    pub vehicle_source: Option<String>,
+    /// sim_node: UAV 0's MAVLink position link with vehicle_source = "mavlink" (port + N).
+    pub vehicle_url: Option<String>,
+    /// sim_node: lock step on the vehicles' clocks with a vehicle source.
+    pub lockstep: Option<bool>,
 }
 
 /// The config file's `[gateway]` table.
@@ -214,6 +220,26 @@ pub struct GatewayFile {
     pub mavlink: Option<String>,
     /// px4 or ardupilot.
     pub autopilot: Option<String>,
+    /// Command PX4 over uXRCE-DDS (px4_msgs) instead of, or besides, MAVLink.
+    pub px4_dds: Option<bool>,
+}
+
+/// The config file's `[vehicle]` table: the stand-in autopilots of `vehicle_node`.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleFile {
+    /// UAV 0's offboard link, towards its gateway (UAV N: port + N).
+    pub mavlink: Option<String>,
+    /// UAV 0's telemetry link, towards the sim (UAV N: port + N).
+    pub telemetry: Option<String>,
+    /// Speak PX4's uXRCE-DDS topics instead of MAVLink.
+    pub px4_dds: Option<bool>,
+    /// ideal, mild, rough, or a TOML file of `dynamics::DynamicsCfg`.
+    pub dynamics: Option<String>,
+    /// Seed of the dynamics' wind and noise.
+    pub dynamics_seed: Option<u64>,
+    /// Fly one step per setpoint on sim time (lock step) instead of real time.
+    pub lockstep: Option<bool>,
 }
 
 /// A node config file.
@@ -224,6 +250,8 @@ pub struct ConfigFile {
     pub suite: SuiteFile,
     #[serde(default)]
     pub gateway: GatewayFile,
+    #[serde(default)]
+    pub vehicle: VehicleFile,
 }
 
 impl ConfigFile {

@@ -330,6 +330,11 @@ impl Gateway {
         self.agent.name()
     }
 
+    /// The last step it acted on (0 before any).
+    pub fn last_step(&self) -> u32 {
+        self.last_acted.unwrap_or(0)
+    }
+
     /// The UAV's position at the last step it acted on.
     pub fn last_position(&self) -> Vector2<f64> {
         self.last_pos
@@ -343,6 +348,8 @@ impl Gateway {
 
 enum Incoming {
     Heartbeat(Participant, glo_msgs::glo_msgs::Heartbeat),
+    Px4Position(glo_msgs::px4_msgs::VehicleLocalPosition),
+    Px4Status(glo_msgs::px4_msgs::VehicleStatus),
     Sensed(Participant, Sensed),
     Status(Participant, UavStatus),
     Cell(AssociatedEds),
@@ -362,8 +369,18 @@ pub struct AutopilotLink {
     pub pose_from_autopilot: bool,
 }
 
+/// The gateway's PX4 over ROS 2 (`--px4-dds`).
+#[derive(Debug, Clone)]
+pub struct Px4Options {
+    /// The PX4 client's namespace ("" for none).
+    pub namespace: String,
+    /// Send the move's velocity as feed-forward.
+    pub velocity_feed_forward: bool,
+}
+
 /// Runs gateway `uav` on `node` until SIGINT/SIGTERM; with `link`, every setpoint also goes to
-/// the UAV's autopilot over MAVLink.
+/// the UAV's autopilot over MAVLink, with `px4` to its PX4 over uXRCE-DDS (`crate::px4`).
+#[allow(clippy::too_many_arguments)]
 pub async fn run(
     model: Arc<Model>,
     topics: &Topics,
@@ -371,6 +388,7 @@ pub async fn run(
     uav: usize,
     agent: Box<dyn AgentPolicy>,
     link: Option<AutopilotLink>,
+    px4: Option<Px4Options>,
     mission: MissionId,
 ) -> Result<()> {
     let dt = model.scenario.dt();
@@ -383,7 +401,15 @@ pub async fn run(
     let lora_pub = dds::publisher(node, &topics.lora_config(uav))?;
     let hb_sub = dds::subscription(node, &topics.heartbeat())?;
     let hb_pub = dds::publisher(node, &topics.gateway_heartbeat(uav))?;
-    let streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
+    let start = model.starts[uav];
+    let mut px4_link = None;
+    let mut px4_subs = None;
+    if let Some(o) = &px4 {
+        let (l, s) = crate::px4::Px4Link::new(node, uav, &o.namespace, [start.x, start.y, 0.0])?;
+        px4_link = Some(l);
+        px4_subs = Some(s);
+    }
+    let mut streams: Vec<Pin<Box<dyn Stream<Item = Incoming> + '_>>> = vec![
         Box::pin(hb_sub.async_stream().map(|r| match r {
             Ok((m, i)) => Incoming::Heartbeat(Participant::of(&i), m),
             Err(e) => Incoming::ReadError(topics.heartbeat().ros(), format!("{e:?}")),
@@ -405,6 +431,16 @@ pub async fn run(
             Err(e) => Incoming::ReadError(topics.neighbours(uav).ros(), format!("{e:?}")),
         })),
     ];
+    if let Some(s) = &px4_subs {
+        streams.push(Box::pin(s.position.async_stream().map(|r| match r {
+            Ok((m, _)) => Incoming::Px4Position(m),
+            Err(e) => Incoming::ReadError(s.position_topic.clone(), format!("{e:?}")),
+        })));
+        streams.push(Box::pin(s.status.async_stream().map(|r| match r {
+            Ok((m, _)) => Incoming::Px4Status(m),
+            Err(e) => Incoming::ReadError(s.status_topic.clone(), format!("{e:?}")),
+        })));
+    }
     let mut incoming = futures::stream::select_all(streams);
     let mut gw = Gateway::new(Arc::clone(&model), uav, agent, mission);
     // Poses and neighbours are taken from the participant that sent this UAV's status of this
@@ -423,7 +459,13 @@ pub async fn run(
     loop {
         let msg = tokio::select! {
             m = incoming.next() => Some(m.ok_or_else(|| anyhow!("subscriptions closed"))?),
-            _ = tick.tick() => None,
+            _ = tick.tick() => {
+                if let Some(l) = &mut px4_link {
+                    let stamp_us = (gw.last_step() as f64 * dt * 1e6).round() as u64;
+                    l.tick(stamp_us).await?;
+                }
+                None
+            }
             _ = beat.tick() => {
                 hb_pub
                     .async_publish(me.heartbeat(mission, seq, false))
@@ -478,6 +520,16 @@ pub async fn run(
             }
             Incoming::Cell(m) => filed.push((topics.associated_eds(uav).ros(), gw.on_cell(m))),
             Incoming::ReadError(topic, e) => tally.count(&topic, Dropped::Undecodable, &e),
+            Incoming::Px4Position(m) => {
+                if let Some(l) = &mut px4_link {
+                    l.on_position(&m);
+                }
+            }
+            Incoming::Px4Status(m) => {
+                if let Some(l) = &mut px4_link {
+                    l.on_status(m);
+                }
+            }
         }
         for m in sensed {
             match m {
@@ -514,6 +566,16 @@ pub async fn run(
                     (t as f64 * dt * 1000.0).round() as u32,
                 );
             }
+            if let (Some(l), Some(o)) = (&mut px4_link, &px4) {
+                let v = (c.setpoint - gw.last_position()) / dt;
+                l.set_setpoint(
+                    [c.setpoint.x, c.setpoint.y, h],
+                    c.yaw,
+                    o.velocity_feed_forward.then_some([v.x, v.y, 0.0]),
+                    (t as f64 * dt * 1e6).round() as u64,
+                )
+                .await?;
+            }
             lora_pub
                 .async_publish(LoraConfig {
                     header: wire::header(t, dt, ""),
@@ -546,6 +608,9 @@ pub async fn run(
             refused = c.refused(),
             "autopilot link closed"
         );
+    }
+    if let Some(l) = px4_link {
+        tracing::info!(uav, setpoints_sent = l.sent(), "PX4 link closed");
     }
     let _ = hb_pub.async_publish(me.heartbeat(mission, seq, true)).await;
     tally.log_totals("gateway");

@@ -12,9 +12,13 @@ pub mod associator;
 pub mod cli;
 pub mod companion;
 pub mod config;
+pub mod dynamics;
 pub mod gateway;
 pub mod mavlink_link;
+pub mod px4;
 pub mod sim;
+pub mod standin;
 pub mod vehicle;
+pub mod vehicle_source;
 
 pub use glo_ros::{dds, logging, qos, topics, wire};

@@ -23,7 +23,7 @@ use anyhow::{bail, Context as _, Result};
 use futures::{Stream, StreamExt};
 use glo_model::config::{sf_index, tp_index};
 use glo_model::nalgebra::Vector2;
-use glo_model::{Action, Env, EpisodeSummary, Model, ModelError};
+use glo_model::{Action, Env, EpisodeSummary, FlownStep, Model, ModelError};
 use glo_msgs::builtin_interfaces::Time;
 use glo_msgs::geometry_msgs::{PoseArray, PoseStamped};
 use glo_msgs::glo_msgs::{
@@ -36,6 +36,10 @@ use glo_ros::topics::Topics;
 use glo_ros::{dds, wire};
 use ros2_client::{Node, Publisher};
 use serde::Serialize;
+
+use crate::standin::Report;
+pub use crate::vehicle_source::VehicleSource;
+use crate::vehicle_source::{ReportError, VehicleLog, VehicleWatch};
 
 /// How the sim node paces the mission.
 #[derive(Debug, Clone)]
@@ -54,6 +58,8 @@ pub struct SimOptions {
     /// Play each UAV's autopilot over MAVLink: UAV N's vehicle link URL and the signing key.
     /// The setpoints then come over MAVLink instead of /uavN/setpoint.
     pub vehicles: Option<(Vec<String>, Option<[u8; 32]>)>,
+    /// Where the UAVs' positions come from: the model's moves, or each UAV's autopilot.
+    pub vehicle_source: VehicleSource,
     /// The mission: the key of every keyed sample it takes and publishes.
     pub mission: MissionId,
 }
@@ -67,6 +73,7 @@ impl Default for SimOptions {
             linger: Duration::from_millis(500),
             latency_out: None,
             vehicles: None,
+            vehicle_source: VehicleSource::Model,
             mission: MissionId::default(),
         }
     }
@@ -87,6 +94,9 @@ pub struct MissionReport {
     pub dropped: Tally,
     /// Which gateways flew which steps: steps flown with each gateway up, losses and rejoins.
     pub gateways: GatewayLog,
+    /// With a vehicle source: where positions came from, lost steps, refused reports.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vehicles: Option<VehicleLog>,
 }
 
 /// The per-step latency of the suite, microseconds: from just before the sim publishes the gains
@@ -111,6 +121,8 @@ pub enum Input {
     Setpoint(usize, PoseStamped),
     /// A UAV's LoRa configuration.
     Lora(usize, LoraConfig),
+    /// A position report of a UAV's vehicle (a vehicle source).
+    Position(usize, Report),
 }
 
 /// Why an answer was refused; the sim logs it, counts it, and keeps waiting for a good one.
@@ -165,6 +177,8 @@ pub enum InputError {
     },
     #[error("refused an answer for UAV {uav}: the scenario has {uavs} UAVs")]
     Uav { uav: usize, uavs: usize },
+    #[error(transparent)]
+    Report(#[from] ReportError),
 }
 
 impl InputError {
@@ -213,6 +227,9 @@ pub struct StepInputs {
     pub association: Option<Vec<i32>>,
     pub setpoints: Vec<Option<Vector2<f64>>>,
     pub lora: Vec<Option<(usize, usize)>>,
+    /// With a vehicle source: each vehicle's report of where it ended the step (lock step)
+    /// or its latest (real time); `None` without a vehicle source.
+    pub positions: Option<Vec<Option<Report>>>,
 }
 
 impl StepInputs {
@@ -222,6 +239,15 @@ impl StepInputs {
             association: None,
             setpoints: vec![None; n],
             lora: vec![None; n],
+            positions: None,
+        }
+    }
+
+    /// No answer yet, for `n` UAVs whose positions come from their vehicles.
+    pub fn with_vehicles(n: usize) -> Self {
+        StepInputs {
+            positions: Some(vec![None; n]),
+            ..StepInputs::new(n)
         }
     }
 
@@ -230,20 +256,33 @@ impl StepInputs {
         self.association = None;
         self.setpoints.iter_mut().for_each(|s| *s = None);
         self.lora.iter_mut().for_each(|s| *s = None);
+        if let Some(p) = &mut self.positions {
+            p.iter_mut().for_each(|s| *s = None);
+        }
     }
 
     /// Whether every answer is in.
     pub fn complete(&self) -> bool {
-        self.complete_for(&vec![true; self.setpoints.len()])
+        let n = self.setpoints.len();
+        self.complete_for(&vec![true; n], &vec![false; n])
     }
 
-    /// Whether the association and the answers of every UAV whose gateway is up are in.
-    pub fn complete_for(&self, up: &[bool]) -> bool {
+    /// Whether the association and the answers of every UAV whose gateway is up are in (with
+    /// a vehicle source: its LoRa configuration, and the position of every vehicle not lost).
+    pub fn complete_for(&self, up: &[bool], lost: &[bool]) -> bool {
+        let is = |v: &[bool], u: usize, default: bool| v.get(u).copied().unwrap_or(default);
         self.association.is_some()
             && (0..self.setpoints.len()).all(|u| {
-                !up.get(u).copied().unwrap_or(true)
-                    || (self.setpoints[u].is_some() && self.lora[u].is_some())
+                let answered = match &self.positions {
+                    None => self.setpoints[u].is_some() && self.lora[u].is_some(),
+                    Some(_) => self.lora[u].is_some(),
+                };
+                !is(up, u, true) || answered
             })
+            && self
+                .positions
+                .as_ref()
+                .is_none_or(|p| (0..p.len()).all(|u| is(lost, u, false) || p[u].is_some()))
     }
 
     /// The topics whose answer is still missing (of the gateways that are up), for the timeout
@@ -253,8 +292,15 @@ impl StepInputs {
         if self.association.is_none() {
             m.push(topics.association().ros());
         }
+        if let Some(p) = &self.positions {
+            m.extend(
+                (0..p.len())
+                    .filter(|&u| p[u].is_none())
+                    .map(|u| format!("UAV {u}'s vehicle position")),
+            );
+        }
         for u in (0..self.setpoints.len()).filter(|&u| up.get(u).copied().unwrap_or(true)) {
-            if self.setpoints[u].is_none() {
+            if self.setpoints[u].is_none() && self.positions.is_none() {
                 m.push(topics.setpoint(u).ros());
             }
             if self.lora[u].is_none() {
@@ -325,6 +371,8 @@ pub struct SimCore {
     rejoining: Vec<bool>,
     rejoin_ready: Vec<bool>,
     gateways: GatewayLog,
+    /// With a vehicle source: the checks on the vehicles' reports.
+    vehicles: Option<VehicleWatch>,
 }
 
 impl SimCore {
@@ -347,7 +395,7 @@ impl SimCore {
             vouched: (0..n).map(|_| Vouched::default()).collect(),
             tally: Tally::default(),
             topics: topics.clone(),
-            filed_steps: vec![None; 1 + 2 * n],
+            filed_steps: vec![None; 1 + 3 * n],
             up: vec![true; n],
             published_up: vec![true; n],
             rejoining: vec![false; n],
@@ -356,10 +404,44 @@ impl SimCore {
                 up_steps: vec![0; n],
                 events: Vec::new(),
             },
+            vehicles: None,
             yaw,
             env,
             model,
         }
+    }
+
+    /// The same core with the UAVs' positions from `source`: the steps are flown where the
+    /// vehicles report they are (`Env::step_flown`) instead of by the model's moves.
+    pub fn with_vehicle_source(mut self, source: &VehicleSource) -> SimCore {
+        if *source == VehicleSource::Model {
+            return self;
+        }
+        let (n, sc) = (self.model.n_uavs(), &self.model.scenario);
+        self.vehicles = Some(VehicleWatch::new(source, n, sc.uav.s_max_mps, sc.dt()));
+        self.inputs = StepInputs::with_vehicles(n);
+        self
+    }
+
+    /// Marks the vehicles silent for the position lease as lost (with a vehicle source); in
+    /// lock step (`realtime` false) a vehicle never heard is waited for instead.
+    pub fn expire_vehicles(&mut self, now: Instant, realtime: bool) {
+        let t = self.t();
+        if let Some(w) = &mut self.vehicles {
+            w.expire(now, t, realtime);
+        }
+    }
+
+    /// Per UAV: whether its vehicle's position is lost (all false without a vehicle source).
+    pub fn vehicles_lost(&self) -> Vec<bool> {
+        self.vehicles
+            .as_ref()
+            .map_or_else(|| vec![false; self.model.n_uavs()], |w| w.lost().to_vec())
+    }
+
+    /// The vehicles' log so far (with a vehicle source).
+    pub fn vehicle_log(&self) -> Option<&VehicleLog> {
+        self.vehicles.as_ref().map(VehicleWatch::log)
     }
 
     /// The model's environment (positions, gains, the last step's metrics).
@@ -457,7 +539,7 @@ impl SimCore {
 
     /// Whether the association and the answers of every gateway that is up are in.
     pub fn step_complete(&self) -> bool {
-        self.inputs.complete_for(&self.up)
+        self.inputs.complete_for(&self.up, &self.vehicles_lost())
     }
 
     /// The topics still missing for the step (of the gateways that are up).
@@ -491,6 +573,7 @@ impl SimCore {
             Input::Association(_) => self.topics.association().ros(),
             Input::Setpoint(u, _) => self.topics.setpoint(*u).ros(),
             Input::Lora(u, _) => self.topics.lora_config(*u).ros(),
+            Input::Position(u, _) => format!("UAV {u}'s vehicle position"),
         }
     }
 
@@ -598,6 +681,8 @@ impl SimCore {
             Input::Lora(u, c) => Some((*u, c.step)),
             _ => None,
         };
+        // A vehicle repeats its last report until it has flown the next step: not a drop.
+        let repeat_ok = from.is_none() || matches!(input, Input::Position(..));
         let r = self.vouch_and_file(from, input, realtime);
         if let (Some((u, step)), Ok(Filed::Taken | Filed::OtherStep(_))) = (lora_step, &r) {
             self.answered(u, step);
@@ -606,7 +691,7 @@ impl SimCore {
             Err(e) => self.tally.count(&topic, e.kind(), e),
             // A MAVLink setpoint stream repeats the latest setpoint until a new one comes (the
             // offboard keep-alive): an older step's repeat is not a dropped answer.
-            Ok(Filed::OtherStep(_)) if from.is_none() => {}
+            Ok(Filed::OtherStep(_)) if repeat_ok => {}
             Ok(Filed::OtherStep(step)) => self.tally.count(
                 &topic,
                 Dropped::Stale,
@@ -669,7 +754,7 @@ impl SimCore {
                     }
                 };
             }
-            (Input::Setpoint(..), _) => {}
+            (Input::Setpoint(..) | Input::Position(..), _) => {}
         }
         self.check_and_file(input, realtime)
     }
@@ -775,6 +860,33 @@ impl SimCore {
                 }
                 self.inputs.lora[uav] = Some((sf, tp));
             }
+            Input::Position(uav, r) => {
+                uav_in_range(uav)?;
+                let Some(w) = &mut self.vehicles else {
+                    return Ok(Filed::OtherStep(t));
+                };
+                w.check(uav, &r, Instant::now(), t as usize)?;
+                // The vehicle's clock: lock step stamps the end of step s with (s + 1) dt; the
+                // report at 0 is the vehicle at its start, before it flew.
+                let dt_us = dt * 1e6;
+                let ends = (r.time_us as f64 / dt_us).round() as u64;
+                if !realtime {
+                    let Some(step) = ends.checked_sub(1) else {
+                        return Ok(Filed::OtherStep(0));
+                    };
+                    let step = u32::try_from(step).unwrap_or(u32::MAX);
+                    if !window(step)? {
+                        return Ok(Filed::OtherStep(step));
+                    }
+                }
+                let stamp = u32::try_from(ends).unwrap_or(u32::MAX);
+                if !self.newest(1 + 2 * nu + uav, stamp) {
+                    return Ok(Filed::OtherStep(stamp));
+                }
+                if let Some(p) = &mut self.inputs.positions {
+                    p[uav] = Some(r);
+                }
+            }
         }
         Ok(Filed::Taken)
     }
@@ -825,9 +937,29 @@ impl SimCore {
         }
         let before: Vec<Vector2<f64>> = self.env.positions().to_vec();
         let actions = self.actions();
-        self.env
-            .step(&actions)
-            .map_err(|source| StepError::Model { t, source })?;
+        if let Some(w) = &mut self.vehicles {
+            // Where each vehicle reports it is (a lost one: its last good report).
+            let reports = self.inputs.positions.clone().unwrap_or_default();
+            let flown: Vec<FlownStep> = (0..actions.len())
+                .map(|u| {
+                    let r = reports.get(u).copied().flatten().or_else(|| w.last_good(u));
+                    FlownStep {
+                        pos: r.map_or(before[u], |r| Vector2::new(r.enu[0], r.enu[1])),
+                        speed_mps: r.map_or(0.0, |r| r.velocity_enu[0].hypot(r.velocity_enu[1])),
+                        sf: actions[u].sf,
+                        tp: actions[u].tp,
+                    }
+                })
+                .collect();
+            w.stepped();
+            self.env
+                .step_flown(&flown)
+                .map_err(|source| StepError::Model { t, source })?;
+        } else {
+            self.env
+                .step(&actions)
+                .map_err(|source| StepError::Model { t, source })?;
+        }
         for (u, b) in before.iter().enumerate() {
             let d = self.env.positions()[u] - b;
             if d.norm() > 1e-9 {
@@ -856,6 +988,15 @@ impl SimCore {
             reward: m.reward.clone(),
             done: m.done,
             gateway_up: self.up.clone(),
+            outside_area: if self.vehicles.is_some() {
+                m.outside_area.clone()
+            } else {
+                Vec::new()
+            },
+            position_lost: self
+                .vehicles
+                .as_ref()
+                .map_or_else(Vec::new, |w| w.lost().to_vec()),
         }
     }
 
@@ -1047,6 +1188,12 @@ pub async fn run(
     let lora_subs = (0..n)
         .map(|u| dds::subscription(node, &topics.lora_config(u)))
         .collect::<Result<Vec<_>, _>>()?;
+    let px4_subs = match &opts.vehicle_source {
+        VehicleSource::Px4Dds { namespaces } => {
+            crate::px4::position_subscriptions(node, n, namespaces)?
+        }
+        _ => Vec::new(),
+    };
     let mut streams: Vec<Inbound<'_>> = Vec::new();
     streams.push(Box::pin(assoc_sub.async_stream().map(|r| match r {
         Ok((m, info)) => Incoming::Input(Some(Participant::of(&info)), Input::Association(m)),
@@ -1068,8 +1215,13 @@ pub async fn run(
         let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
         for (u, url) in urls.iter().enumerate() {
             let start = model.starts[u];
-            let v =
-                crate::vehicle::Vehicle::start(u, url, [start.x, start.y, 0.0], *key, tx.clone())?;
+            let v = crate::vehicle::Vehicle::start(
+                u,
+                url,
+                [start.x, start.y, 0.0],
+                *key,
+                crate::vehicle::Role::Embedded(tx.clone()),
+            )?;
             v.report([start.x, start.y, h], 0);
             vehicles.push(v);
         }
@@ -1091,7 +1243,7 @@ pub async fn run(
                 },
             ),
         ));
-    } else {
+    } else if opts.vehicle_source == VehicleSource::Model {
         for (u, s) in sp_subs.iter().enumerate() {
             streams.push(Box::pin(s.async_stream().map(move |r| match r {
                 Ok((m, info)) => {
@@ -1099,6 +1251,51 @@ pub async fn run(
                 }
                 Err(e) => Incoming::ReadError(topics.setpoint(u).ros(), format!("{e:?}")),
             })));
+        }
+    }
+    // With a vehicle source the vehicles report where they are.
+    let mut position_links = Vec::new();
+    match &opts.vehicle_source {
+        VehicleSource::Model => {}
+        VehicleSource::Mavlink { urls, key } => {
+            let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+            for (u, url) in urls.iter().enumerate().take(n) {
+                let start = model.starts[u];
+                position_links.push(crate::vehicle_source::MavlinkPositions::start(
+                    u,
+                    url,
+                    [start.x, start.y, 0.0],
+                    *key,
+                    tx.clone(),
+                )?);
+            }
+            tracing::info!(
+                vehicles = urls.len(),
+                "positions from the vehicles over MAVLink"
+            );
+            streams.push(Box::pin(
+                futures::stream::poll_fn(move |cx| rx.poll_recv(cx)).map(
+                    |p: crate::vehicle_source::PositionIn| {
+                        Incoming::Input(None, Input::Position(p.uav, p.report))
+                    },
+                ),
+            ));
+        }
+        VehicleSource::Px4Dds { .. } => {
+            for (u, (topic, sub)) in px4_subs.iter().enumerate() {
+                streams.push(Box::pin(
+                    crate::px4::position_stream(&model, u, topic, sub).map(|r| match r {
+                        Ok((u, from, report)) => {
+                            Incoming::Input(Some(from), Input::Position(u, report))
+                        }
+                        Err((topic, e)) => Incoming::ReadError(topic, e),
+                    }),
+                ));
+            }
+            tracing::info!(
+                vehicles = px4_subs.len(),
+                "positions from PX4 over uXRCE-DDS"
+            );
         }
     }
     for (u, s) in lora_subs.iter().enumerate() {
@@ -1109,7 +1306,8 @@ pub async fn run(
     }
     let mut incoming = futures::stream::select_all(streams);
 
-    let mut core = SimCore::new(Arc::clone(&model), opts.mission, topics);
+    let mut core = SimCore::new(Arc::clone(&model), opts.mission, topics)
+        .with_vehicle_source(&opts.vehicle_source);
     eds_pub
         .async_publish(core.eds())
         .await
@@ -1147,6 +1345,7 @@ pub async fn run(
                     _ = beat.tick() => {
                         watch.beat(false).await?;
                         watch.expire(&mut core)?;
+                        core.expire_vehicles(Instant::now(), opts.realtime);
                     }
                     m = incoming.next() => match m {
                         Some(Incoming::Heartbeat(from, hb, on)) => {
@@ -1180,6 +1379,7 @@ pub async fn run(
                     _ = beat.tick() => {
                         watch.beat(false).await?;
                         watch.expire(&mut core)?;
+                        core.expire_vehicles(Instant::now(), opts.realtime);
                     }
                     m = incoming.next() => match m {
                         Some(Incoming::Heartbeat(from, hb, on)) => {
@@ -1252,6 +1452,15 @@ pub async fn run(
     }
     tokio::time::sleep(opts.linger).await;
     watch.beat(true).await?;
+    for l in position_links {
+        let c = l.stop();
+        if c.refused() > 0 {
+            tracing::warn!(
+                refused_frames = c.refused(),
+                "a vehicle position link refused input"
+            );
+        }
+    }
     for v in vehicles {
         let (c, refused) = v.stop();
         if c.refused() > 0 || refused > 0 {
@@ -1271,6 +1480,7 @@ pub async fn run(
         mission: opts.mission.to_string(),
         dropped: core.tally().clone(),
         gateways: core.gateway_log().clone(),
+        vehicles: core.vehicle_log().cloned(),
     })
 }
 

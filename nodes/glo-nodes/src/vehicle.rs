@@ -1,18 +1,23 @@
-//! The sim node as a MAVLink vehicle (`sim_node --mavlink-vehicle URL`): one stand-in autopilot
-//! per UAV that behaves as PX4 does where it matters, so the MAVLink path runs end to end
-//! without a flight stack:
+//! A stand-in PX4 over MAVLink: one autopilot per UAV that behaves as PX4 does where it matters,
+//! so the MAVLink path runs end to end without a flight stack. It plays one of two roles:
+//! - inside the sim node (`sim_node --mavlink-vehicle URL`, vehicle source `model`): accepted
+//!   setpoints go to the sim, which flies the model's moves and hands back the positions;
+//! - a vehicle of its own (`vehicle_node --mavlink URL`): it flies the setpoints with the
+//!   dynamics of `crate::dynamics` on its clock (`crate::standin::Flight`) and reports where
+//!   it is, also on a telemetry link to the sim (`sim_node --vehicle-source mavlink`).
+//!
+//! What it does:
 //! - HEARTBEAT at 1 Hz (MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, custom_mode = OFFBOARD's 6 << 16
 //!   while in offboard, base_mode with SAFETY_ARMED once armed);
 //! - COMMAND_ACK to DO_SET_MODE (176) and COMPONENT_ARM_DISARM (400); OFFBOARD is refused
 //!   (TEMPORARILY_REJECTED) until setpoints have streamed above 2 Hz for more than 1 s;
 //! - SET_POSITION_TARGET_LOCAL_NED must be MAV_FRAME_LOCAL_NED with the position bits of the
-//!   type_mask set, else it is refused; in offboard and armed it goes to the sim, which flies it
-//!   with the model's kinematics;
+//!   type_mask set, else it is refused; in offboard and armed it is followed;
 //! - offboard-loss failsafe (COM_OF_LOSS_T = 1 s): without setpoints for 1 s it leaves offboard
-//!   and holds position;
-//! - LOCAL_POSITION_NED of the UAV after every step.
+//!   and holds position (`crate::standin::Offboard`);
+//! - LOCAL_POSITION_NED (with the ground velocity) after every step, and in real time at 20 Hz,
+//!   on its link and on the telemetry link; HEARTBEAT on both.
 
-use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -29,9 +34,20 @@ use crate::mavlink_link::{
     enu_to_ned, ned_to_enu, Endpoint, LinkCounters, PX4_MAIN_MODE_OFFBOARD,
     PX4_OFFBOARD_CUSTOM_MODE,
 };
+use crate::standin::{Flight, Offboard, Report};
 
-/// PX4's offboard-loss timeout COM_OF_LOSS_T.
-pub const OFFBOARD_LOSS: Duration = Duration::from_secs(1);
+pub use crate::standin::OFFBOARD_LOSS;
+
+/// What the stand-in does with the setpoints it follows.
+pub enum Role {
+    /// Inside the sim node: accepted setpoints go to the sim, which reports positions back.
+    Embedded(UnboundedSender<Accepted>),
+    /// A vehicle of its own: it flies them, and also reports on the telemetry link (URL).
+    Flying {
+        flight: Box<Flight>,
+        telemetry: Option<String>,
+    },
+}
 
 /// A setpoint the vehicle accepted: the sender's time_boot_ms and the map-frame point.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -44,10 +60,8 @@ pub struct Accepted {
 
 #[derive(Debug, Default)]
 struct State {
-    offboard: bool,
-    armed: bool,
-    holding: bool,
-    report: Option<([f64; 3], u32)>,
+    rules: Offboard,
+    report: Option<Report>,
     counters: LinkCounters,
     refused_setpoints: u64,
 }
@@ -60,24 +74,47 @@ pub struct Vehicle {
 }
 
 impl Vehicle {
-    /// Opens the vehicle's link for UAV `uav` (system id uav + 1) and starts it; accepted
-    /// setpoints go to `out`.
+    /// Opens the vehicle's link for UAV `uav` (system id uav + 1) and starts it in `role`.
     pub fn start(
         uav: usize,
         url: &str,
         origin: [f64; 3],
         key: Option<[u8; 32]>,
-        out: UnboundedSender<Accepted>,
+        role: Role,
     ) -> Result<Vehicle> {
         let system_id = u8::try_from(uav + 1)
             .map_err(|_| anyhow::anyhow!("UAV {uav}: MAVLink system ids stop at 255"))?;
         let ep = Endpoint::open(&format!("vehicle {uav} {url}"), url, system_id, 1, key, 0)?;
-        let state = Arc::new(Mutex::new(State::default()));
+        let mut role = match role {
+            Role::Embedded(out) => Worker::Embedded(out),
+            Role::Flying { flight, telemetry } => Worker::Flying {
+                flight,
+                telemetry: telemetry
+                    .map(|t| {
+                        Endpoint::open(
+                            &format!("vehicle {uav} telemetry {t}"),
+                            &t,
+                            system_id,
+                            1,
+                            key,
+                            1,
+                        )
+                        .map(Box::new)
+                    })
+                    .transpose()?,
+            },
+        };
+        let mut first = State::default();
+        if let Worker::Flying { flight, .. } = &mut role {
+            // A vehicle reports where it is from the start (stamped with its clock, 0).
+            first.report = Some(flight.report());
+        }
+        let state = Arc::new(Mutex::new(first));
         let stop = Arc::new(AtomicBool::new(false));
         let (s, st) = (Arc::clone(&state), Arc::clone(&stop));
         let handle = std::thread::Builder::new()
             .name(format!("mavlink-vehicle-{uav}"))
-            .spawn(move || worker(uav, ep, origin, s, st, out))?;
+            .spawn(move || worker(uav, ep, origin, s, st, role))?;
         Ok(Vehicle {
             state,
             stop,
@@ -85,15 +122,18 @@ impl Vehicle {
         })
     }
 
-    /// Reports the UAV's position (map frame) at sim time `time_boot_ms`.
+    /// Embedded: reports the UAV's position (map frame) at sim time `time_boot_ms`, hovering.
     pub fn report(&self, enu: [f64; 3], time_boot_ms: u32) {
-        self.state.lock().expect("vehicle state").report = Some((enu, time_boot_ms));
+        self.state.lock().expect("vehicle state").report = Some(Report {
+            time_us: u64::from(time_boot_ms) * 1000,
+            enu,
+            velocity_enu: [0.0; 3],
+        });
     }
 
     /// Whether the vehicle is in offboard, armed, and not in failsafe.
     pub fn following(&self) -> bool {
-        let s = self.state.lock().expect("vehicle state");
-        s.offboard && s.armed && !s.holding
+        self.state.lock().expect("vehicle state").rules.following()
     }
 
     /// Stops the vehicle; returns its link counters and refused setpoints.
@@ -118,19 +158,29 @@ impl Drop for Vehicle {
     }
 }
 
+enum Worker {
+    Embedded(UnboundedSender<Accepted>),
+    Flying {
+        flight: Box<Flight>,
+        telemetry: Option<Box<Endpoint>>,
+    },
+}
+
+/// How often a flying vehicle reports in real time.
+const REPORT_PERIOD: Duration = Duration::from_millis(50);
+
 fn worker(
     uav: usize,
     mut ep: Endpoint,
     origin: [f64; 3],
     state: Arc<Mutex<State>>,
     stop: Arc<AtomicBool>,
-    out: UnboundedSender<Accepted>,
+    mut role: Worker,
 ) {
     let me = ep.system_id;
     let mut next_hb = Instant::now();
-    let mut arrivals: VecDeque<Instant> = VecDeque::new();
-    let mut last_sp: Option<Instant> = None;
-    let mut last_report: Option<u32> = None;
+    let mut next_report = Instant::now();
+    let mut last_report: Option<u64> = None;
     let ack = |cmd: MavCmd, result: MavResult| {
         MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
             command: cmd,
@@ -138,7 +188,7 @@ fn worker(
         })
     };
     while !stop.load(Ordering::Relaxed) {
-        let msgs = match ep.poll() {
+        let mut msgs = match ep.poll() {
             Ok(m) => m,
             Err(e) => {
                 tracing::error!(uav, error = %e, "vehicle link failed");
@@ -146,16 +196,27 @@ fn worker(
                 continue;
             }
         };
+        if let Worker::Flying {
+            telemetry: Some(t), ..
+        } = &mut role
+        {
+            // The telemetry link only listens for its peer (the sim); commands come on the
+            // offboard link.
+            if let Err(e) = t.poll() {
+                tracing::warn!(uav, error = %e, "vehicle telemetry link failed");
+            }
+        }
         let now = Instant::now();
-        for (_, m) in msgs {
+        for (_, m) in msgs.drain(..) {
             match m {
                 MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) => {
                     if sp.target_system != me && sp.target_system != 0 {
                         continue;
                     }
                     let position_ignored = sp.type_mask.bits() & 0b111 != 0;
+                    let mut s = state.lock().expect("vehicle state");
                     if sp.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED || position_ignored {
-                        state.lock().expect("vehicle state").refused_setpoints += 1;
+                        s.refused_setpoints += 1;
                         tracing::warn!(
                             uav,
                             frame = ?sp.coordinate_frame,
@@ -164,73 +225,95 @@ fn worker(
                         );
                         continue;
                     }
-                    arrivals.push_back(now);
-                    last_sp = Some(now);
-                    let s = state.lock().expect("vehicle state");
-                    if s.offboard && s.armed && !s.holding {
-                        let _ = out.send(Accepted {
-                            uav,
-                            time_boot_ms: sp.time_boot_ms,
-                            enu: ned_to_enu([sp.x, sp.y, sp.z], origin),
-                            yaw_ned: sp.yaw,
-                        });
+                    s.rules.streamed(now);
+                    if !s.rules.following() {
+                        continue;
+                    }
+                    let enu = ned_to_enu([sp.x, sp.y, sp.z], origin);
+                    match &mut role {
+                        Worker::Embedded(out) => {
+                            let _ = out.send(Accepted {
+                                uav,
+                                time_boot_ms: sp.time_boot_ms,
+                                enu,
+                                yaw_ned: sp.yaw,
+                            });
+                        }
+                        Worker::Flying { flight, .. } => {
+                            // Velocity bits (3..5) clear: the feed-forward velocity is used.
+                            let v = (sp.type_mask.bits() & 0b11_1000 == 0)
+                                .then(|| ned_to_enu([sp.vx, sp.vy, sp.vz], [0.0; 3]))
+                                .filter(|v| v.iter().all(|x| x.is_finite()))
+                                .map(|v| [v[0], v[1]]);
+                            let stamp_us = u64::from(sp.time_boot_ms) * 1000;
+                            if flight.setpoint(stamp_us, [enu[0], enu[1]], v) {
+                                s.report = Some(flight.report());
+                            }
+                        }
                     }
                 }
                 MavMessage::COMMAND_LONG(c) if c.target_system == me || c.target_system == 0 => {
+                    let mut s = state.lock().expect("vehicle state");
                     let reply = match c.command {
                         MavCmd::MAV_CMD_DO_SET_MODE => {
                             let offboard = c.param2 == PX4_MAIN_MODE_OFFBOARD;
-                            let since = now - Duration::from_secs(1);
-                            while arrivals
-                                .front()
-                                .is_some_and(|&t| t < since - Duration::from_secs(1))
-                            {
-                                arrivals.pop_front();
-                            }
-                            let recent = arrivals.iter().filter(|&&t| t >= since).count();
-                            let streamed_long = arrivals.front().is_some_and(|&t| t <= since);
-                            let mut s = state.lock().expect("vehicle state");
-                            if offboard && !(recent > 2 && streamed_long) {
-                                tracing::info!(uav, recent, "OFFBOARD refused: setpoints must stream above 2 Hz for 1 s first");
-                                MavResult::MAV_RESULT_TEMPORARILY_REJECTED
-                            } else {
-                                s.offboard = offboard;
-                                s.holding = false;
+                            if s.rules.set_mode(offboard, now) {
                                 tracing::info!(uav, offboard, "mode set");
                                 MavResult::MAV_RESULT_ACCEPTED
+                            } else {
+                                tracing::info!(
+                                    uav,
+                                    "OFFBOARD refused: setpoints must stream above 2 Hz for 1 s first"
+                                );
+                                MavResult::MAV_RESULT_TEMPORARILY_REJECTED
                             }
                         }
                         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
-                            state.lock().expect("vehicle state").armed = c.param1 == 1.0;
+                            s.rules.arm(c.param1 == 1.0);
                             tracing::info!(uav, armed = c.param1 == 1.0, "arming");
                             MavResult::MAV_RESULT_ACCEPTED
                         }
                         _ => MavResult::MAV_RESULT_UNSUPPORTED,
                     };
+                    drop(s);
                     let _ = ep.send(&ack(c.command, reply));
                 }
                 _ => {}
             }
         }
-        {
-            let mut s = state.lock().expect("vehicle state");
-            if s.offboard
-                && !s.holding
-                && last_sp.is_some_and(|t| now.duration_since(t) > OFFBOARD_LOSS)
-            {
-                s.holding = true;
-                s.offboard = false;
-                tracing::warn!(uav, "offboard lost (no setpoint for 1 s): holding position");
+        let mut s = state.lock().expect("vehicle state");
+        if s.rules.tick(now) {
+            tracing::warn!(uav, "offboard lost (no setpoint for 1 s): holding position");
+        }
+        let flying = matches!(role, Worker::Flying { .. });
+        let repeat = now >= next_report;
+        if repeat {
+            next_report = now + REPORT_PERIOD;
+        }
+        if let Worker::Flying { flight, .. } = &mut role {
+            flight.advance(now, s.rules.following());
+            if repeat && !flight.lockstep() {
+                s.report = Some(flight.report());
             }
         }
+        let (rules_offboard, rules_armed, report) = (s.rules.offboard(), s.rules.armed(), s.report);
+        drop(s);
+        let mut send_all = |msg: &MavMessage, role: &mut Worker| {
+            let _ = ep.send(msg);
+            if let Worker::Flying {
+                telemetry: Some(t), ..
+            } = role
+            {
+                let _ = t.send(msg);
+            }
+        };
         if now >= next_hb {
-            let s = state.lock().expect("vehicle state");
             let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-            if s.armed {
+            if rules_armed {
                 base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
             }
             let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-                custom_mode: if s.offboard {
+                custom_mode: if rules_offboard {
                     PX4_OFFBOARD_CUSTOM_MODE
                 } else {
                     0
@@ -241,24 +324,26 @@ fn worker(
                 system_status: MavState::MAV_STATE_ACTIVE,
                 mavlink_version: 3,
             });
-            drop(s);
-            let _ = ep.send(&hb);
+            send_all(&hb, &mut role);
             next_hb = now + Duration::from_secs(1);
         }
-        let report = state.lock().expect("vehicle state").report;
-        if let Some((enu, ms)) = report {
-            if last_report != Some(ms) {
-                let n = enu_to_ned(enu, origin);
-                let _ = ep.send(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-                    time_boot_ms: ms,
+        if let Some(r) = report {
+            // Each new report once; a flying vehicle repeats its last at 20 Hz (lost datagrams,
+            // a reader that joins late).
+            if last_report != Some(r.time_us) || (flying && repeat) {
+                let n = enu_to_ned(r.enu, origin);
+                let v = enu_to_ned(r.velocity_enu, [0.0; 3]);
+                let msg = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                    time_boot_ms: (r.time_us / 1000) as u32,
                     x: n[0],
                     y: n[1],
                     z: n[2],
-                    vx: 0.0,
-                    vy: 0.0,
-                    vz: 0.0,
-                }));
-                last_report = Some(ms);
+                    vx: v[0],
+                    vy: v[1],
+                    vz: v[2],
+                });
+                send_all(&msg, &mut role);
+                last_report = Some(r.time_us);
             }
         }
     }

@@ -9,6 +9,7 @@ use ros2_client::{
 use crate::msg::SuiteMessage;
 use crate::topics::{Topic, TopicName};
 use crate::{Error, Result};
+use glo_msgs::RosMessage;
 
 /// The highest domain id ROS 2 accepts (the RTPS port mapping leaves room for 0..=232).
 pub const MAX_DOMAIN_ID: u16 = 232;
@@ -153,7 +154,7 @@ pub fn node(ctx: &Context, namespace: &str, name: &str) -> Result<Node> {
 }
 
 /// The DDS topic of message type `M` named `name`.
-fn dds_topic<M: SuiteMessage>(
+fn dds_topic<M: RosMessage>(
     node: &Node,
     name: &TopicName,
     qos: &QosProfile,
@@ -170,7 +171,7 @@ fn dds_topic<M: SuiteMessage>(
 }
 
 /// A publisher of `M` on `name` with `qos`, for a topic outside the table (a bag's).
-pub fn publisher_at<M: SuiteMessage>(
+pub fn publisher_at<M: RosMessage + serde::Serialize>(
     node: &mut Node,
     name: &TopicName,
     qos: &QosProfile,
@@ -184,7 +185,7 @@ pub fn publisher_at<M: SuiteMessage>(
 }
 
 /// A subscription to `M` on `name` with `qos`, for a topic outside the table.
-pub fn subscription_at<M: SuiteMessage>(
+pub fn subscription_at<M: RosMessage + serde::de::DeserializeOwned + 'static>(
     node: &mut Node,
     name: &TopicName,
     qos: &QosProfile,

@@ -6,6 +6,7 @@
 //!   the nodes, the recorder, the player and the plots;
 //! - `msg`: the registry of the suite's message types and their CDR encoding;
 //! - `qos`: the QoS profiles the table names;
+//! - `px4`: PX4's uXRCE-DDS topics (v1.16) and the QoS of its bridge;
 //! - `dds`: the context on a domain, nodes, typed publishers and subscriptions, the node
 //!   runner with its spinner;
 //! - `wire`: sim-time stamps and `map`-frame poses;
@@ -20,6 +21,7 @@ pub mod liveness;
 pub mod logging;
 pub mod mission;
 pub mod msg;
+pub mod px4;
 pub mod qos;
 pub mod topics;
 pub mod wire;

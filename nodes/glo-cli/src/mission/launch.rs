@@ -363,6 +363,19 @@ pub fn plan(
     Ok(out)
 }
 
+/// The `vehicle_node` process of a closed-loop mission (`glo mission --vehicle`): the stand-in
+/// autopilots, configured by the `[vehicle]` table of `config`.
+pub fn vehicle_process(bins: &Binaries, config: &Path) -> Result<Process> {
+    let (program, mut args) = bins.find(glo_nodes::cli::Node::Vehicle.executable())?;
+    args.extend(["--config".to_string(), config.display().to_string()]);
+    Ok(Process {
+        name: "vehicle".into(),
+        program,
+        args,
+        role: Role::Node,
+    })
+}
+
 struct Running {
     name: String,
     child: Child,

@@ -77,9 +77,20 @@ pub(super) struct Cli {
     /// (the autopilot's LOCAL_POSITION_NED, closing the loop through the flight stack).
     #[arg(long, value_name = "dds|mavlink", default_value = "dds")]
     pose_source: String,
-    /// Send the move's velocity as feed-forward (type_mask 2496) with the position.
+    /// Send the move's velocity as feed-forward (type_mask 2496) with the position (also in
+    /// the TrajectorySetpoint with --px4-dds).
     #[arg(long)]
     velocity_feed_forward: bool,
+    /// Command this UAV's PX4 over ROS 2 (uXRCE-DDS, px4_msgs of PX4 v1.16):
+    /// OffboardControlMode (position) every 100 ms, TrajectorySetpoint (NED, yaw),
+    /// VehicleCommand for OFFBOARD and arming (target system N + 1), and VehicleLocalPosition
+    /// and VehicleStatus read back; with no position for 1 s the gateway holds.
+    #[arg(long)]
+    px4_dds: bool,
+    /// --px4-dds: the PX4 client's namespace (default: PX4 SITL instance N's, none for N = 0
+    /// and px4_N for N > 0).
+    #[arg(long, value_name = "NS")]
+    px4_namespace: Option<String>,
 }
 
 /// `gateway_node`'s `main` on `args` (the first is the program name): parses them, runs the
@@ -177,13 +188,21 @@ pub(super) fn run(cli: Cli) -> Result<()> {
         }
         None => None,
     };
+    let px4 =
+        (cli.px4_dds || r.file.gateway.px4_dds.unwrap_or(false)).then(|| gateway::Px4Options {
+            namespace: cli
+                .px4_namespace
+                .clone()
+                .unwrap_or_else(|| glo_msgs::px4_msgs::sitl_namespace(cli.uav as u32)),
+            velocity_feed_forward: cli.velocity_feed_forward,
+        });
     let topics = r.topics(model.steps())?;
     dds::run_node(
         r.domain_id,
         r.loopback,
         &topics.uav_namespace(cli.uav),
         "gateway",
-        async |node| gateway::run(model, &topics, node, cli.uav, agent, link, r.mission).await,
+        async |node| gateway::run(model, &topics, node, cli.uav, agent, link, px4, r.mission).await,
     )?;
     if let Some(p) = onnx {
         if p.failures() > 0 {

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::config::NodeArgs;
-use crate::sim::{self, SimOptions};
+use crate::sim::{self, SimOptions, VehicleSource};
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use glo_model::Model;
@@ -54,6 +54,24 @@ pub(super) struct Cli {
     /// udpin:0.0.0.0:14540 + N. The setpoints then come over MAVLink, not /uavN/setpoint.
     #[arg(long, value_name = "URL")]
     mavlink_vehicle: Option<String>,
+    /// Where the UAVs' positions come from: `model` (the model flies each UAV's move towards
+    /// its setpoint), `mavlink` (each UAV's autopilot reports LOCAL_POSITION_NED on
+    /// --vehicle-url) or `px4-dds` (PX4's /fmu/out/vehicle_local_position; UAV N is PX4 SITL
+    /// instance N: no namespace for 0, /px4_N for N > 0). With a vehicle the channel, the
+    /// association, the EE and propulsion (at the measured speed) follow where the vehicles
+    /// are; leaving the area and coming closer than D_safe are reported in /metrics and the
+    /// summary, never clamped; steps run in real time unless --lockstep.
+    #[arg(long, value_name = "model|mavlink|px4-dds")]
+    vehicle_source: Option<String>,
+    /// --vehicle-source mavlink: UAV 0's position link (UAV N: port + N), where the
+    /// autopilots send their telemetry. Default udpin:0.0.0.0:14600.
+    #[arg(long, value_name = "URL")]
+    vehicle_url: Option<String>,
+    /// With a vehicle source: lock step on the vehicles' clocks (a lock-step SITL, or
+    /// `vehicle_node --lockstep`, stamps the end of step t with (t + 1) dt) instead of real
+    /// time.
+    #[arg(long)]
+    lockstep: bool,
     /// MAVLink 2 signing key file of the vehicles (64 hex digits or a passphrase).
     #[arg(long, value_name = "FILE")]
     mavlink_signing_key: Option<PathBuf>,
@@ -92,20 +110,63 @@ pub(super) fn run(cli: Cli) -> Result<()> {
     if !(start.is_finite() && start > 0.0 && start <= 86_400.0) {
         bail!("--start-timeout-s must be in (0, 86400] s, got {start}");
     }
+    let key = cli
+        .mavlink_signing_key
+        .clone()
+        .or(r.file.suite.mavlink_signing_key.clone())
+        .as_deref()
+        .map(crate::mavlink_link::read_signing_key)
+        .transpose()?;
+    let source = match cli
+        .vehicle_source
+        .as_deref()
+        .or(r.file.suite.vehicle_source.as_deref())
+        .unwrap_or("model")
+    {
+        "model" => VehicleSource::Model,
+        "mavlink" => {
+            let base = cli
+                .vehicle_url
+                .clone()
+                .or(r.file.suite.vehicle_url.clone())
+                .unwrap_or_else(|| "udpin:0.0.0.0:14600".to_string());
+            let urls = (0..model.n_uavs())
+                .map(|u| crate::config::mavlink_url_for(&base, u))
+                .collect::<Result<Vec<_>>>()?;
+            VehicleSource::Mavlink { urls, key }
+        }
+        "px4-dds" => VehicleSource::Px4Dds {
+            namespaces: Vec::new(),
+        },
+        other => bail!("--vehicle-source `{other}`: use model, mavlink or px4-dds"),
+    };
+    let lockstep = cli.lockstep || r.file.suite.lockstep.unwrap_or(false);
+    if source != VehicleSource::Model && cli.mavlink_vehicle.is_some() {
+        bail!(
+            "--mavlink-vehicle plays the vehicles inside the sim (vehicle source `model`); with              --vehicle-source {} the vehicles are vehicle_node or a SITL",
+            source.name()
+        );
+    }
+    let realtime = if source == VehicleSource::Model {
+        if cli.lockstep {
+            bail!("--lockstep is for a vehicle source; without one the sim runs in lock step unless --realtime");
+        }
+        cli.realtime || r.file.suite.realtime.unwrap_or(false)
+    } else {
+        !lockstep
+    };
     let opts = SimOptions {
-        realtime: cli.realtime || r.file.suite.realtime.unwrap_or(false),
+        realtime,
         step_timeout: Duration::from_secs_f64(timeout),
         start_timeout: Duration::from_secs_f64(start),
         linger: Duration::from_secs_f64(cli.linger_s),
         latency_out: cli.latency_out,
-        vehicles: match cli.mavlink_vehicle.or(r.file.suite.mavlink_vehicle.clone()) {
+        vehicles: match cli
+            .mavlink_vehicle
+            .or(r.file.suite.mavlink_vehicle.clone())
+            .filter(|_| source == VehicleSource::Model)
+        {
             Some(base) => {
-                let key = cli
-                    .mavlink_signing_key
-                    .or(r.file.suite.mavlink_signing_key.clone())
-                    .as_deref()
-                    .map(crate::mavlink_link::read_signing_key)
-                    .transpose()?;
                 let urls = (0..model.n_uavs())
                     .map(|u| crate::config::mavlink_url_for(&base, u))
                     .collect::<Result<Vec<_>>>()?;
@@ -113,6 +174,7 @@ pub(super) fn run(cli: Cli) -> Result<()> {
             }
             None => None,
         },
+        vehicle_source: source,
         mission: r.mission,
     };
     let topics = r.topics(model.steps())?;

@@ -1,0 +1,379 @@
+//! Where the sim node takes the UAVs' positions from (`sim_node --vehicle-source`): the model's
+//! own moves (`model`, the default), or each UAV's autopilot, which reports where the vehicle
+//! really is: LOCAL_POSITION_NED on a MAVLink link (`mavlink`), or PX4's
+//! `/fmu/out/vehicle_local_position` over uXRCE-DDS (`px4-dds`).
+//!
+//! The local frame of UAV N's autopilot has its origin at UAV N's start, on the ground (where
+//! a SITL instance is spawned, as `glo mission` places them): map = origin + (y_ned, x_ned,
+//! -z_ned) (`mavlink_link::ned_to_enu`).
+//!
+//! Every report is checked before the channel sees it ([`VehicleWatch`]): a position or a
+//! velocity that is not finite, and a jump of more than 10 S_max dt from the last good
+//! position, are refused and counted; a vehicle with no good report for [`POSITION_LEASE`] is
+//! lost (the step's metrics say so, and the sim keeps its last good position) until it reports
+//! again.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use mavlink::dialects::common::MavMessage;
+use serde::Serialize;
+use tokio::sync::mpsc::UnboundedSender;
+
+use crate::mavlink_link::{ned_to_enu, Endpoint, LinkCounters};
+use crate::standin::Report;
+
+/// A vehicle with no good position report for this long is lost.
+pub const POSITION_LEASE: Duration = Duration::from_millis(750);
+
+/// The MAVLink system id the sim listens as (a ground station's range).
+pub const SIM_SYSTEM_ID: u8 = 245;
+
+/// Where the sim takes the UAVs' positions from.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub enum VehicleSource {
+    /// The model flies each UAV's move towards its setpoint.
+    #[default]
+    Model,
+    /// UAV N's autopilot reports LOCAL_POSITION_NED on MAVLink link `urls[N]`.
+    Mavlink {
+        urls: Vec<String>,
+        key: Option<[u8; 32]>,
+    },
+    /// UAV N's PX4 publishes `VehicleLocalPosition` under namespace `namespaces[N]`.
+    Px4Dds { namespaces: Vec<String> },
+}
+
+impl VehicleSource {
+    /// Its name on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            VehicleSource::Model => "model",
+            VehicleSource::Mavlink { .. } => "mavlink",
+            VehicleSource::Px4Dds { .. } => "px4-dds",
+        }
+    }
+}
+
+/// Why a position report was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReportError {
+    #[error("refused a position of UAV {uav}'s vehicle: not finite ({what})")]
+    NotFinite { uav: usize, what: String },
+    #[error(
+        "refused a position of UAV {uav}'s vehicle: it jumped {jump_m:.1} m from the last good \
+         one, more than 10 S_max dt = {max_m} m"
+    )]
+    Jump { uav: usize, jump_m: f64, max_m: f64 },
+}
+
+/// What happened to a vehicle's position, at which step.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct VehicleEvent {
+    pub step: usize,
+    pub uav: usize,
+    /// `lost` (no good report for the lease) or `back`.
+    pub event: &'static str,
+}
+
+/// The vehicles of a mission: where the positions came from, steps with a lost position,
+/// refused reports, and every loss and return (the summary's `vehicles`).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct VehicleLog {
+    pub source: &'static str,
+    pub lost_steps: Vec<usize>,
+    pub refused_reports: Vec<u64>,
+    pub events: Vec<VehicleEvent>,
+}
+
+/// The checks on each vehicle's reports: the last good one, and whether it is lost.
+#[derive(Debug, Clone)]
+pub struct VehicleWatch {
+    max_jump_m: f64,
+    started: Instant,
+    last_good: Vec<Option<(Report, Instant)>>,
+    lost: Vec<bool>,
+    log: VehicleLog,
+}
+
+impl VehicleWatch {
+    /// The watch of `n` vehicles whose speed is bounded by `s_max_mps`, stepping `dt_s`.
+    pub fn new(source: &VehicleSource, n: usize, s_max_mps: f64, dt_s: f64) -> VehicleWatch {
+        VehicleWatch {
+            max_jump_m: 10.0 * s_max_mps * dt_s,
+            started: Instant::now(),
+            last_good: vec![None; n],
+            lost: vec![false; n],
+            log: VehicleLog {
+                source: source.name(),
+                lost_steps: vec![0; n],
+                refused_reports: vec![0; n],
+                events: Vec::new(),
+            },
+        }
+    }
+
+    /// Checks UAV `uav`'s report `r` received at `now` (during step `step`): a good one becomes
+    /// the last good one (and a lost vehicle is back).
+    pub fn check(
+        &mut self,
+        uav: usize,
+        r: &Report,
+        now: Instant,
+        step: usize,
+    ) -> Result<(), ReportError> {
+        let Some(last) = self.last_good.get_mut(uav) else {
+            return Ok(());
+        };
+        let finite = r.enu[..2]
+            .iter()
+            .chain(&r.velocity_enu[..2])
+            .all(|x| x.is_finite());
+        let refuse = |e: ReportError, log: &mut VehicleLog| {
+            log.refused_reports[uav] += 1;
+            Err(e)
+        };
+        if !finite {
+            let what = format!(
+                "position ({}, {}), velocity ({}, {})",
+                r.enu[0], r.enu[1], r.velocity_enu[0], r.velocity_enu[1]
+            );
+            return refuse(ReportError::NotFinite { uav, what }, &mut self.log);
+        }
+        if let Some((l, _)) = last {
+            let jump_m = (r.enu[0] - l.enu[0]).hypot(r.enu[1] - l.enu[1]);
+            if jump_m > self.max_jump_m {
+                let max_m = self.max_jump_m;
+                return refuse(ReportError::Jump { uav, jump_m, max_m }, &mut self.log);
+            }
+        }
+        *last = Some((*r, now));
+        if self.lost[uav] {
+            self.lost[uav] = false;
+            tracing::warn!(uav, step, "UAV {uav}'s vehicle reports its position again");
+            self.log.events.push(VehicleEvent {
+                step,
+                uav,
+                event: "back",
+            });
+        }
+        Ok(())
+    }
+
+    /// Marks the vehicles with no good report for the lease at `now` (during step `step`) as
+    /// lost; true when one was newly lost. A vehicle never heard counts from the watch's start
+    /// when `unheard_too` (real time); else it is waited for (lock step, where the start
+    /// timeout names it).
+    pub fn expire(&mut self, now: Instant, step: usize, unheard_too: bool) -> bool {
+        let mut any = false;
+        for u in 0..self.lost.len() {
+            let heard = match self.last_good[u] {
+                Some((_, at)) => at,
+                None if unheard_too => self.started,
+                None => continue,
+            };
+            if !self.lost[u] && now.saturating_duration_since(heard) > POSITION_LEASE {
+                self.lost[u] = true;
+                any = true;
+                tracing::warn!(
+                    uav = u,
+                    step,
+                    "UAV {u}'s vehicle lost: no good position for {:.2} s; the mission keeps \
+                     its last good position",
+                    POSITION_LEASE.as_secs_f64()
+                );
+                self.log.events.push(VehicleEvent {
+                    step,
+                    uav: u,
+                    event: "lost",
+                });
+            }
+        }
+        any
+    }
+
+    /// Whether UAV `u`'s vehicle is lost.
+    pub fn lost(&self) -> &[bool] {
+        &self.lost
+    }
+
+    /// The last good report of UAV `u`'s vehicle.
+    pub fn last_good(&self, u: usize) -> Option<Report> {
+        self.last_good.get(u).copied().flatten().map(|(r, _)| r)
+    }
+
+    /// Counts a flown step (a lost vehicle's is counted as lost).
+    pub fn stepped(&mut self) {
+        for (n, &l) in self.log.lost_steps.iter_mut().zip(&self.lost) {
+            *n += usize::from(l);
+        }
+    }
+
+    /// The log so far.
+    pub fn log(&self) -> &VehicleLog {
+        &self.log
+    }
+}
+
+/// A position report of UAV `uav`'s vehicle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionIn {
+    pub uav: usize,
+    pub report: Report,
+}
+
+/// The MAVLink telemetry link of one vehicle, read on its own thread.
+pub struct MavlinkPositions {
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<LinkCounters>>,
+}
+
+impl MavlinkPositions {
+    /// Listens on `url` for UAV `uav`'s autopilot (system id uav + 1) and sends each
+    /// LOCAL_POSITION_NED, in the map frame of `origin`, to `out`.
+    pub fn start(
+        uav: usize,
+        url: &str,
+        origin: [f64; 3],
+        key: Option<[u8; 32]>,
+        out: UnboundedSender<PositionIn>,
+    ) -> Result<MavlinkPositions> {
+        let system = u8::try_from(uav + 1)
+            .map_err(|_| anyhow::anyhow!("UAV {uav}: MAVLink system ids stop at 255"))?;
+        let mut ep = Endpoint::open(
+            &format!("vehicle {uav} position {url}"),
+            url,
+            SIM_SYSTEM_ID,
+            1,
+            key,
+            2,
+        )?;
+        ep.expect_system = Some(system);
+        let stop = Arc::new(AtomicBool::new(false));
+        let st = Arc::clone(&stop);
+        let handle = std::thread::Builder::new()
+            .name(format!("vehicle-position-{uav}"))
+            .spawn(move || {
+                while !st.load(Ordering::Relaxed) {
+                    let msgs = match ep.poll() {
+                        Ok(m) => m,
+                        Err(e) => {
+                            tracing::error!(uav, error = %e, "vehicle position link failed");
+                            std::thread::sleep(Duration::from_millis(100));
+                            continue;
+                        }
+                    };
+                    for (h, m) in msgs {
+                        if h.system_id != u32::from(system) {
+                            continue;
+                        }
+                        if let MavMessage::LOCAL_POSITION_NED(p) = m {
+                            let report = Report {
+                                time_us: u64::from(p.time_boot_ms) * 1000,
+                                enu: ned_to_enu([p.x, p.y, p.z], origin),
+                                velocity_enu: ned_to_enu([p.vx, p.vy, p.vz], [0.0; 3]),
+                            };
+                            let _ = out.send(PositionIn { uav, report });
+                        }
+                    }
+                }
+                ep.log_totals();
+                ep.scanner.counters
+            })?;
+        Ok(MavlinkPositions {
+            stop,
+            handle: Some(handle),
+        })
+    }
+
+    /// Stops reading; the link's counters.
+    pub fn stop(mut self) -> LinkCounters {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle
+            .take()
+            .and_then(|h| h.join().ok())
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for MavlinkPositions {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(x: f64, y: f64) -> Report {
+        Report {
+            time_us: 0,
+            enu: [x, y, 150.0],
+            velocity_enu: [0.0; 3],
+        }
+    }
+
+    #[test]
+    fn a_vehicle_never_heard_is_lost_only_in_real_time() {
+        let mut w = VehicleWatch::new(&VehicleSource::Model, 1, 30.0, 0.5);
+        let later = Instant::now() + Duration::from_secs(2);
+        assert!(!w.expire(later, 0, false));
+        assert_eq!(w.lost(), &[false]);
+        assert!(w.expire(later, 0, true));
+        assert_eq!(w.lost(), &[true]);
+    }
+
+    #[test]
+    fn nan_and_jumps_are_refused_and_counted() {
+        let mut w = VehicleWatch::new(&VehicleSource::Model, 2, 30.0, 0.5);
+        let now = Instant::now();
+        assert!(w.check(0, &report(10.0, 10.0), now, 0).is_ok());
+        // 10 S_max dt = 150 m: 149 m is a move, 151 m a jump.
+        assert!(w.check(0, &report(159.0, 10.0), now, 1).is_ok());
+        let e = w.check(0, &report(310.0, 10.0), now, 2).unwrap_err();
+        assert!(e.to_string().contains("jumped 151.0 m"), "{e}");
+        let e = w.check(0, &report(f64::NAN, 10.0), now, 2).unwrap_err();
+        assert!(matches!(e, ReportError::NotFinite { uav: 0, .. }));
+        let mut v = report(159.0, 10.0);
+        v.velocity_enu[1] = f64::INFINITY;
+        assert!(w.check(0, &v, now, 2).is_err());
+        assert_eq!(w.log().refused_reports, vec![3, 0]);
+        assert_eq!(
+            w.last_good(0).unwrap().enu[0],
+            159.0,
+            "the last good one stays"
+        );
+    }
+
+    #[test]
+    fn a_silent_vehicle_is_lost_after_the_lease_and_back_when_it_reports() {
+        let mut w = VehicleWatch::new(&VehicleSource::Model, 2, 30.0, 0.5);
+        let t0 = Instant::now();
+        w.check(0, &report(1.0, 1.0), t0, 0).unwrap();
+        w.check(1, &report(2.0, 2.0), t0, 0).unwrap();
+        assert!(!w.expire(t0 + Duration::from_millis(700), 1, true));
+        w.check(1, &report(2.0, 3.0), t0 + Duration::from_millis(700), 1)
+            .unwrap();
+        assert!(w.expire(t0 + Duration::from_millis(800), 2, true));
+        assert_eq!(w.lost(), &[true, false]);
+        w.stepped();
+        w.check(0, &report(1.0, 2.0), t0 + Duration::from_millis(900), 3)
+            .unwrap();
+        assert_eq!(w.lost(), &[false, false]);
+        let events: Vec<_> = w
+            .log()
+            .events
+            .iter()
+            .map(|e| (e.step, e.uav, e.event))
+            .collect();
+        assert_eq!(events, vec![(2, 0, "lost"), (3, 0, "back")]);
+        assert_eq!(w.log().lost_steps, vec![1, 0]);
+    }
+}
