@@ -89,6 +89,7 @@ def expected_topics(n_uavs):
             f"/uav{u}/setpoint": "geometry_msgs/msg/PoseStamped",
             f"/uav{u}/lora_config": "glo_msgs/msg/LoraConfig",
             f"/uav{u}/gateway_heartbeat": "glo_msgs/msg/Heartbeat",
+            f"/uav{u}/vehicle_pose": "geometry_msgs/msg/PoseStamped",
         }
     return t
 
@@ -200,6 +201,10 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
             elif name == "/eds":
                 assert (q.reliability, q.durability, q.depth) == (
                     QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, 1)
+            elif name.endswith("/vehicle_pose"):
+                # Sensor QoS (rclcpp's SensorDataQoS, as MAVROS publishes local_position/pose).
+                assert (q.reliability, q.durability, q.depth) == (
+                    QosReliability.BEST_EFFORT, QosDurability.VOLATILE, 5)
             else:
                 assert (q.history, q.reliability, q.durability, q.depth) == (
                     QosHistory.KEEP_LAST, QosReliability.RELIABLE,
@@ -218,7 +223,9 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
             t, T + 1 if t.endswith(("/pose", "/neighbours", "/status")) else T)
         if t.endswith("heartbeat"):
             want = counts[t]
-        assert counts[t] == want, t
+        if t.endswith("/vehicle_pose"):
+            want = 0  # only a vehicle's ROS driver (MAVROS) publishes it; none flew this mission
+        assert counts.get(t, 0) == want, t
     clocks = [m.clock.sec + m.clock.nanosec * 1e-9 for _, m in got["/clock"]]
     assert T <= len(clocks) <= T + 1
     assert clocks == [k * DT for k in range(T + 1 - len(clocks), T + 1)]

@@ -531,3 +531,64 @@ def test_mavros_names_by_remapping(binaries, cyclone, tmp_path):
         assert steps == list(range(400)), f"uav{u}: setpoints of {len(steps)} steps on {mavros[u]}"
         assert all(s.header.frame_id == "map" for s in box.samples)
     assert old.samples == [], "setpoints still published under /uav0/setpoint"
+
+
+def test_mavros_pose_drives_the_sim_by_remapping(binaries, cyclone, tmp_path):
+    """The other direction of MAVROS, again by remapping alone: the sim takes UAV 0's position
+    from MAVROS's /uav0/mavros/local_position/pose (`--vehicle-source ros-pose` with
+    /uav0/vehicle_pose remapped onto it; ENU about the vehicle's origin, frame `map`, sensor QoS)
+    and the gateway publishes on /uav0/mavros/setpoint_position/local. Cyclone plays MAVROS with
+    an ideal vehicle: it reads each setpoint and publishes the vehicle there. The poses the sim
+    reports are the ones Cyclone published, and the UAV flies towards the CS."""
+    domain = 153
+    steps = 30
+    scenario = ["--uavs", "1", "--eds", "20", "--seed", "7",
+                "--set", f"time.steps={steps}", "--set", f"time.t_total_s={steps * DT}"]
+    dp = cyclone(domain)
+    sensor = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(5),
+                 Policy.DataRepresentation(use_cdrv0_representation=True))
+    local_pose = DataWriter(dp, Topic(dp, "rt/uav0/mavros/local_position/pose", idl.PoseStamped), qos=sensor)
+    setpoints = Inbox(dp, "rt/uav0/mavros/setpoint_position/local", idl.PoseStamped)
+    pose = Inbox(dp, "rt/uav0/pose", idl.PoseStamped)
+    common = [*scenario, "--domain-id", domain, "--loopback", "--mission-id", "5eed"]
+    sim = start([binaries["sim_node"], *common, "--vehicle-source", "ros-pose", "--linger-s", "1",
+                 "--ros-args", "-r", "/uav0/vehicle_pose:=/uav0/mavros/local_position/pose"], tmp_path, "sim")
+    association = start([binaries["association_node"], *common], tmp_path, "association")
+    gateway = start([binaries["gateway_node"], *common, "--uav", "0", "--policy", "heuristic",
+                     "--ros-args", "-r", "/uav0/setpoint:=/uav0/mavros/setpoint_position/local"],
+                    tmp_path, "gateway")
+    procs = (sim, association, gateway)
+    published = set()
+    t0 = time.monotonic()
+    try:
+        first = pose.wait_for(lambda s: step_of(s.header) == 0, 20, procs)
+        assert first is not None, "no pose of step 0"
+        origin = (first.pose.position.x, first.pose.position.y)
+        local = (0.0, 0.0)
+        while sim.poll() is None:
+            setpoints.poll()
+            if setpoints.samples:
+                p = setpoints.samples[-1].pose.position
+                local = (p.x - origin[0], p.y - origin[1])
+            now = time.time()
+            m = idl.PoseStamped(header=idl.Header(stamp=idl.Time(sec=int(now), nanosec=int((now % 1) * 1e9)),
+                                                  frame_id="map"))
+            m.pose.position = idl.Point(x=local[0], y=local[1], z=ALTITUDE)
+            local_pose.write(m)
+            published.add((origin[0] + local[0], origin[1] + local[1]))
+            assert time.monotonic() - t0 < 60, "the mission did not end"
+            time.sleep(0.05)
+        assert sim.returncode == 0, log_of(tmp_path, "sim")
+        pose.poll()
+    finally:
+        for p in procs:
+            stop(p)
+    summary = json.loads((tmp_path / "sim.out").read_text())
+    assert summary["vehicles"]["source"] == "ros-pose", summary
+    assert summary["vehicles"]["refused_reports"] == [0], summary["vehicles"]
+    reported = [(p.pose.position.x, p.pose.position.y) for p in pose.samples if step_of(p.header) > 0]
+    assert reported and all(r in published or r == origin for r in reported), (reported[:5], list(published)[:5])
+    last = reported[-1]
+    assert math.hypot(last[0] - origin[0], last[1] - origin[1]) > 50.0, (origin, last)
+    assert all(s.header.frame_id == "map" for s in setpoints.samples)
+    print(f"\nMAVROS by remapping: {len(setpoints.samples)} setpoints read, the UAV flew from {origin} to {last}")

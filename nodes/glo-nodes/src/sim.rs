@@ -1014,6 +1014,8 @@ enum Incoming {
     /// `/heartbeat`).
     Heartbeat(Participant, glo_msgs::glo_msgs::Heartbeat, Option<usize>),
     ReadError(String, String),
+    /// A sample refused before it became an input (topic, why).
+    Refused(String, String),
 }
 
 type Inbound<'a> = Pin<Box<dyn Stream<Item = Incoming> + 'a>>;
@@ -1023,6 +1025,10 @@ fn accept(core: &mut SimCore, msg: Incoming, realtime: bool) -> bool {
     match msg {
         Incoming::ReadError(topic, e) => {
             core.count_undecodable(&topic, &e);
+            false
+        }
+        Incoming::Refused(topic, why) => {
+            core.tally_mut().count(&topic, Dropped::Refused, &why);
             false
         }
         // Every drop is counted and logged by the core's tally.
@@ -1188,6 +1194,13 @@ pub async fn run(
     let lora_subs = (0..n)
         .map(|u| dds::subscription(node, &topics.lora_config(u)))
         .collect::<Result<Vec<_>, _>>()?;
+    let pose_subs = if opts.vehicle_source == VehicleSource::RosPose {
+        (0..n)
+            .map(|u| dds::subscription(node, &topics.vehicle_pose(u)))
+            .collect::<Result<Vec<_>, _>>()?
+    } else {
+        Vec::new()
+    };
     let px4_subs = match &opts.vehicle_source {
         VehicleSource::Px4Dds { namespaces } => {
             crate::px4::position_subscriptions(node, n, namespaces)?
@@ -1295,6 +1308,36 @@ pub async fn run(
             tracing::info!(
                 vehicles = px4_subs.len(),
                 "positions from PX4 over uXRCE-DDS"
+            );
+        }
+        VehicleSource::RosPose => {
+            for (u, sub) in pose_subs.iter().enumerate() {
+                let s = model.starts[u];
+                let origin = [s.x, s.y, 0.0];
+                let topic = topics.vehicle_pose(u).ros();
+                let mut last = None;
+                streams.push(Box::pin(sub.async_stream().map(move |r| match r {
+                    Ok((m, info)) => {
+                        match crate::vehicle_source::report_of_pose(&m, origin, &mut last) {
+                            Some(report) => Incoming::Input(
+                                Some(Participant::of(&info)),
+                                Input::Position(u, report),
+                            ),
+                            None => Incoming::Refused(
+                                topic.clone(),
+                                format!(
+                                    "a vehicle pose in frame `{}`, not `map`",
+                                    m.header.frame_id
+                                ),
+                            ),
+                        }
+                    }
+                    Err(e) => Incoming::ReadError(topic.clone(), format!("{e:?}")),
+                })));
+            }
+            tracing::info!(
+                vehicles = pose_subs.len(),
+                "positions from the vehicles' poses"
             );
         }
     }

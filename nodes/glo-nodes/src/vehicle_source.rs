@@ -1,7 +1,10 @@
 //! Where the sim node takes the UAVs' positions from (`sim_node --vehicle-source`): the model's
 //! own moves (`model`, the default), or each UAV's autopilot, which reports where the vehicle
-//! really is: LOCAL_POSITION_NED on a MAVLink link (`mavlink`), or PX4's
-//! `/fmu/out/vehicle_local_position` over uXRCE-DDS (`px4-dds`).
+//! really is: LOCAL_POSITION_NED on a MAVLink link (`mavlink`), PX4's
+//! `/fmu/out/vehicle_local_position` over uXRCE-DDS (`px4-dds`), or a `PoseStamped` on
+//! `/uavN/vehicle_pose` (`ros-pose`: remapped onto MAVROS's `local_position/pose`, ENU about
+//! the vehicle's origin in frame `map`; the speed is the displacement between two poses over
+//! the time between their stamps).
 //!
 //! The local frame of UAV N's autopilot has its origin at UAV N's start, on the ground (where
 //! a SITL instance is spawned, as `glo mission` places them): map = origin + (y_ned, x_ned,
@@ -45,6 +48,8 @@ pub enum VehicleSource {
     },
     /// UAV N's PX4 publishes `VehicleLocalPosition` under namespace `namespaces[N]`.
     Px4Dds { namespaces: Vec<String> },
+    /// UAV N's pose comes on `/uavN/vehicle_pose` (e.g. remapped onto MAVROS's).
+    RosPose,
 }
 
 impl VehicleSource {
@@ -54,6 +59,7 @@ impl VehicleSource {
             VehicleSource::Model => "model",
             VehicleSource::Mavlink { .. } => "mavlink",
             VehicleSource::Px4Dds { .. } => "px4-dds",
+            VehicleSource::RosPose => "ros-pose",
         }
     }
 }
@@ -218,6 +224,36 @@ impl VehicleWatch {
     }
 }
 
+/// The report of a vehicle's `PoseStamped` (ENU about `origin`, frame `map`; `None` in another
+/// frame), with the velocity from the previous pose of the same vehicle (`last`, updated).
+pub fn report_of_pose(
+    m: &glo_msgs::geometry_msgs::PoseStamped,
+    origin: [f64; 3],
+    last: &mut Option<(u64, [f64; 2])>,
+) -> Option<Report> {
+    if !glo_ros::wire::in_map_frame(&m.header) {
+        return None;
+    }
+    let p = &m.pose.position;
+    let time_us = u64::try_from(m.header.stamp.as_nanos() / 1000).unwrap_or(0);
+    let enu = [origin[0] + p.x, origin[1] + p.y, origin[2] + p.z];
+    let velocity = match *last {
+        Some((t, q)) if time_us > t => {
+            let dt = (time_us - t) as f64 * 1e-6;
+            [(enu[0] - q[0]) / dt, (enu[1] - q[1]) / dt, 0.0]
+        }
+        _ => [0.0; 3],
+    };
+    if enu[..2].iter().all(|x| x.is_finite()) {
+        *last = Some((time_us, [enu[0], enu[1]]));
+    }
+    Some(Report {
+        time_us,
+        enu,
+        velocity_enu: velocity,
+    })
+}
+
 /// A position report of UAV `uav`'s vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PositionIn {
@@ -318,6 +354,39 @@ mod tests {
             enu: [x, y, 150.0],
             velocity_enu: [0.0; 3],
         }
+    }
+
+    #[test]
+    fn a_pose_is_the_map_point_about_the_origin_and_its_speed_the_displacement_over_time() {
+        let pose = |t_ms: i32, x: f64, y: f64, frame: &str| {
+            let mut m = glo_ros::wire::pose_stamped(
+                &glo_model::nalgebra::Vector2::new(x, y),
+                150.0,
+                0.0,
+                0,
+                0.5,
+            );
+            m.header.stamp =
+                glo_msgs::builtin_interfaces::Time::from_secs_f64(f64::from(t_ms) * 1e-3);
+            m.header.frame_id = frame.to_string();
+            m
+        };
+        let mut last = None;
+        let r =
+            report_of_pose(&pose(1000, 3.0, 4.0, "map"), [100.0, 200.0, 0.0], &mut last).unwrap();
+        assert_eq!(
+            (r.time_us, r.enu, r.velocity_enu),
+            (1_000_000, [103.0, 204.0, 150.0], [0.0; 3])
+        );
+        // 6 m east and 8 m north in 0.5 s: 12 and 16 m/s.
+        let r = report_of_pose(
+            &pose(1500, 9.0, 12.0, "map"),
+            [100.0, 200.0, 0.0],
+            &mut last,
+        )
+        .unwrap();
+        assert_eq!(r.velocity_enu, [12.0, 16.0, 0.0]);
+        assert!(report_of_pose(&pose(2000, 9.0, 12.0, "odom"), [0.0; 3], &mut last).is_none());
     }
 
     #[test]

@@ -17,6 +17,9 @@
 //!   keeps resending to a matched reader that died (until the dead participant's lease ends),
 //!   which was measured to delay the sim's heartbeats to the live nodes by more than a second
 //!   after a gateway was killed; the lease of ten periods absorbs lost datagrams.
+//! - **sensor** (`/uavN/vehicle_pose`): best effort, volatile, keep last 5, as rclcpp's
+//!   `SensorDataQoS`, which MAVROS publishes `local_position/pose` with. A best-effort reader
+//!   matches reliable and best-effort writers alike.
 
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::QosProfile;
@@ -62,6 +65,14 @@ pub fn heartbeat() -> QosProfile {
         .history(History::KeepLast { depth: 1 })
 }
 
+/// `/uavN/vehicle_pose`: best effort, volatile, keep last 5 (rclcpp's `SensorDataQoS`).
+pub fn sensor() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_best_effort()
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 5 })
+}
+
 /// Which of the suite's QoS profiles a topic uses (a column of the topic table).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum QosKind {
@@ -73,6 +84,8 @@ pub enum QosKind {
     Step,
     /// `heartbeat()`: best effort, volatile, keep last 1.
     Heartbeat,
+    /// `sensor()`: best effort, volatile, keep last 5.
+    Sensor,
 }
 
 impl QosKind {
@@ -83,6 +96,7 @@ impl QosKind {
             QosKind::Latched => latched(),
             QosKind::Step => step(steps),
             QosKind::Heartbeat => heartbeat(),
+            QosKind::Sensor => sensor(),
         }
     }
 }

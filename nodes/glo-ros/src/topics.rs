@@ -4,7 +4,7 @@
 //! Names are relative to a suite namespace (`--namespace`, default `/`): `/eds`, `/gains`,
 //! `/association`, `/metrics`, `/heartbeat` and, per UAV N, `/uavN/pose`, `/uavN/status`,
 //! `/uavN/neighbours`, `/uavN/associated_eds`, `/uavN/setpoint`, `/uavN/lora_config`,
-//! `/uavN/gateway_heartbeat`. `/clock` is always global, as
+//! `/uavN/gateway_heartbeat`, `/uavN/vehicle_pose`. `/clock` is always global, as
 //! ROS 2 expects. On the wire (DDS) ROS 2 prefixes `rt`: `rt/uav0/pose`. The QoS of each kind
 //! is documented in `qos`.
 //!
@@ -127,6 +127,11 @@ topic_table! {
         /// the sim only (a gateway needs no other gateway's: on one `/heartbeat` every node
         /// would read every node's, (U + 2)^2 samples a period); heartbeat QoS.
         gateway_heartbeat: "gateway_heartbeat", Heartbeat, Heartbeat;
+        /// `/uavN/vehicle_pose`, geometry_msgs/PoseStamped (ENU about the vehicle's local
+        /// origin, frame `map`): where UAV N's vehicle is, as its autopilot's ROS driver says
+        /// (remap it onto MAVROS's `local_position/pose`); read by the sim with
+        /// `--vehicle-source ros-pose`; sensor QoS.
+        vehicle_pose: "vehicle_pose", PoseStamped, Sensor;
     }
 }
 

@@ -57,11 +57,13 @@ pub(super) struct Cli {
     /// Where the UAVs' positions come from: `model` (the model flies each UAV's move towards
     /// its setpoint), `mavlink` (each UAV's autopilot reports LOCAL_POSITION_NED on
     /// --vehicle-url) or `px4-dds` (PX4's /fmu/out/vehicle_local_position; UAV N is PX4 SITL
-    /// instance N: no namespace for 0, /px4_N for N > 0). With a vehicle the channel, the
+    /// instance N: no namespace for 0, /px4_N for N > 0) or `ros-pose` (a PoseStamped on
+    /// /uavN/vehicle_pose, e.g. remapped onto MAVROS's local_position/pose; real time only).
+    /// With a vehicle the channel, the
     /// association, the EE and propulsion (at the measured speed) follow where the vehicles
     /// are; leaving the area and coming closer than D_safe are reported in /metrics and the
     /// summary, never clamped; steps run in real time unless --lockstep.
-    #[arg(long, value_name = "model|mavlink|px4-dds")]
+    #[arg(long, value_name = "model|mavlink|px4-dds|ros-pose")]
     vehicle_source: Option<String>,
     /// --vehicle-source mavlink: UAV 0's position link (UAV N: port + N), where the
     /// autopilots send their telemetry. Default udpin:0.0.0.0:14600.
@@ -138,9 +140,13 @@ pub(super) fn run(cli: Cli) -> Result<()> {
         "px4-dds" => VehicleSource::Px4Dds {
             namespaces: Vec::new(),
         },
-        other => bail!("--vehicle-source `{other}`: use model, mavlink or px4-dds"),
+        "ros-pose" => VehicleSource::RosPose,
+        other => bail!("--vehicle-source `{other}`: use model, mavlink, px4-dds or ros-pose"),
     };
     let lockstep = cli.lockstep || r.file.suite.lockstep.unwrap_or(false);
+    if lockstep && source == VehicleSource::RosPose {
+        bail!("--lockstep: poses from a ROS driver (MAVROS) carry ROS time, not the mission's sim time; ros-pose runs in real time");
+    }
     if source != VehicleSource::Model && cli.mavlink_vehicle.is_some() {
         bail!(
             "--mavlink-vehicle plays the vehicles inside the sim (vehicle source `model`); with              --vehicle-source {} the vehicles are vehicle_node or a SITL",
