@@ -12,6 +12,7 @@
 """
 
 import json
+import math
 import os
 import random
 import signal
@@ -321,3 +322,61 @@ def test_with_pose_source_mavlink_the_gateway_flies_from_the_autopilots_position
     step = 30.0 * 0.5 + 1e-3  # the longest move: S_max dt
     for ms, x, y in setpoints:
         assert abs(x - offset_north) <= step and abs(y) <= step, (ms, x, y)
+
+
+def test_the_gateway_holds_when_the_autopilot_stops_reporting_its_position(tmp_path):
+    # pymavlink's PX4 reports its vehicle 5 m north of its origin. After the mission (the link
+    # keeps streaming the last setpoint) it falls silent: within a second the stream holds at
+    # the last known position, and the gateway logs it; when positions come again it streams the
+    # policy's setpoint again.
+    port = 14670
+    common = ["--uavs", "1", "--eds", "30", "--seed", "41", *STEPS, "--domain-id", "135", "--loopback"]
+    log = open(tmp_path / "gateway.err", "w")
+    gw = node("gateway_node", *common, "--uav", "0", "--policy", "heuristic",
+              "--mavlink", f"udpin:127.0.0.1:{port}", "--autopilot", "px4", "--mavlink-rate-hz", "20", log=log)
+    px4 = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
+    sim = assoc = None
+    setpoints = []
+
+    def pump(seconds, report):
+        t_end = time.monotonic() + seconds
+        next_report = 0.0
+        while time.monotonic() < t_end:
+            now = time.monotonic()
+            if now >= next_report:
+                px4.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, 0, 0, mav.MAV_STATE_ACTIVE)
+                if report:
+                    px4.mav.local_position_ned_send(0, 5.0, 0.0, -150.0, 0, 0, 0)
+                next_report = now + 0.05
+            m = px4.recv_match(blocking=True, timeout=0.01)
+            if m is not None and m.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                setpoints.append((time.monotonic(), m.x, m.y, m.z))
+            elif m is not None and m.get_type() == "COMMAND_LONG":
+                px4.mav.command_ack_send(m.command, mav.MAV_RESULT_ACCEPTED)
+
+    try:
+        pump(0.5, True)
+        sim = node("sim_node", *common, "--step-timeout-s", "30")
+        assoc = node("association_node", *common)
+        t0 = time.monotonic()
+        while sim.poll() is None:
+            assert time.monotonic() - t0 < 30, "the mission did not end"
+            pump(0.1, True)
+        pump(1.0, True)
+        last_policy = setpoints[-1][1:]
+        silent_from = time.monotonic()
+        pump(2.0, False)
+        back_at = time.monotonic()
+        pump(1.0, True)
+    finally:
+        stop(*(p for p in (gw, assoc, sim) if p is not None))
+        log.close()
+    assert sim.returncode == 0
+    assert math.hypot(last_policy[0] - 5.0, last_policy[1]) > 50.0, last_policy
+    early = [s for s in setpoints if silent_from <= s[0] < silent_from + 0.9]
+    held = [s for s in setpoints if silent_from + 1.15 <= s[0] < back_at]
+    resumed = [s for s in setpoints if s[0] >= back_at + 0.3]
+    assert early and all(s[1:] == last_policy for s in early)
+    assert held and all(s[1:] == (5.0, 0.0, last_policy[2]) for s in held), held[:3]
+    assert resumed and all(s[1:] == last_policy for s in resumed)
+    assert "holding at the last known position" in (tmp_path / "gateway.err").read_text()

@@ -2,7 +2,9 @@
 //! MAV_TYPE_ONBOARD_CONTROLLER, the latest setpoint streamed as SET_POSITION_TARGET_LOCAL_NED at
 //! a fixed rate (and at once when it changes), the mode handshake of the autopilot, and the
 //! autopilot's LOCAL_POSITION_NED read back. It runs on its own thread; the gateway's async loop
-//! talks to it through `Companion`.
+//! talks to it through `Companion`. Once the autopilot has reported a position, a silence of
+//! `POSITION_LOSS` (1 s) makes the link hold: it streams the last known position instead of the
+//! policy's setpoints, and logs it, until positions come again.
 //!
 //! Handshakes (each command retried at most `MAX_TRIES` times, 1 s apart, until COMMAND_ACK
 //! says ACCEPTED; a refusal or silence is logged and, after the last try, fails the link):
@@ -26,6 +28,9 @@ use crate::mavlink_link::{
     ned_to_enu, position_target, Autopilot, Endpoint, LinkCounters, ARDUCOPTER_MODE_GUIDED,
     COMPANION_COMPONENT, PX4_MAIN_MODE_OFFBOARD,
 };
+
+/// The link holds when the autopilot's LOCAL_POSITION_NED is this old.
+pub const POSITION_LOSS: Duration = Duration::from_secs(1);
 
 /// How often a command is sent before the link gives up.
 pub const MAX_TRIES: u32 = 5;
@@ -255,6 +260,8 @@ fn worker(
     let mut tries = 0u32;
     let mut sent_at: Option<Instant> = None;
     let mut done = false;
+    let mut position_at: Option<Instant> = None;
+    let mut holding = false;
     let set_phase = |p: Phase| shared.lock().expect("companion state").phase = p;
     while !stop.load(Ordering::Relaxed) {
         match ep.poll() {
@@ -292,7 +299,10 @@ fn worker(
                         }
                         MavMessage::LOCAL_POSITION_NED(p) => {
                             let enu = ned_to_enu([p.x, p.y, p.z], cfg.origin);
-                            shared.lock().expect("companion state").position = Some(enu);
+                            if enu.iter().all(|x| x.is_finite()) {
+                                shared.lock().expect("companion state").position = Some(enu);
+                                position_at = Some(Instant::now());
+                            }
                         }
                         _ => {}
                     }
@@ -323,10 +333,36 @@ fn worker(
             }
             next_hb = now + Duration::from_secs(1);
         }
+        let stale = position_at.is_some_and(|t| now.duration_since(t) > POSITION_LOSS);
+        if stale != holding {
+            holding = stale;
+            if holding {
+                tracing::warn!(
+                    system_id = cfg.system_id,
+                    "no LOCAL_POSITION_NED for {:.1} s: holding at the last known position",
+                    POSITION_LOSS.as_secs_f64()
+                );
+            } else {
+                tracing::info!(
+                    system_id = cfg.system_id,
+                    "the autopilot's position is back: following the policy again"
+                );
+            }
+        }
         let (fresh, periodic) = {
             let mut s = shared.lock().expect("companion state");
-            let fresh: Vec<Setpoint> = s.fresh.drain(..).collect();
-            let periodic = (now >= next_sp).then_some(s.setpoint).flatten();
+            let mut fresh: Vec<Setpoint> = s.fresh.drain(..).collect();
+            let mut periodic = (now >= next_sp).then_some(s.setpoint).flatten();
+            if holding {
+                // The last known position, at the latest setpoint's stamp and altitude.
+                let hold = |sp: Setpoint| Setpoint {
+                    enu: s.position.map_or(sp.enu, |p| [p[0], p[1], sp.enu[2]]),
+                    velocity: None,
+                    ..sp
+                };
+                fresh.clear();
+                periodic = periodic.map(hold);
+            }
             (fresh, periodic)
         };
         if periodic.is_some() {
