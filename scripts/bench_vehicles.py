@@ -73,12 +73,19 @@ def main():
     ap.add_argument("--policy", default="policies/glo_mappo_u2_v50.onnx",
                     help="policy of every gateway, for the missions and the episodes alike "
                          "(default: the shipped one, glo mission's default)")
+    ap.add_argument("--velocity-feed-forward", action="store_true",
+                    help="the gateways send each move's velocity as feed-forward (glo mission "
+                         "--velocity-feed-forward); the rows are labelled PRESET+ff")
     ap.add_argument("--domain-id", type=int, default=97, help="DDS domain of the missions")
     ap.add_argument("--out", default=os.path.join(ROOT, "results", "vehicles"),
-                    help="directory for vehicles.csv and vehicles.md")
+                    help="directory for vehicles.csv and vehicles.md (vehicles_ff.* with "
+                         "--velocity-feed-forward)")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     policy = ["--policy", a.policy]
+    ff = ["--velocity-feed-forward"] if a.velocity_feed_forward else []
+    tag = "_ff" if ff else ""
+    label = {p: p + ("+ff" if ff else "") for p in a.presets}
     rows = []
     episodes = {}
     jobs = [(p, s) for p in a.presets for s in a.seeds]
@@ -87,8 +94,8 @@ def main():
             episodes[seed] = run_json(["episode", "--json", "--seed", str(seed), *policy])
         m = run_json(["mission", "--json", "--px4-dds", "--vehicle-dynamics", preset,
                       "--vehicle-seed", str(seed), "--seed", str(seed), "--domain-id", str(a.domain_id),
-                      *policy])
-        row = {"preset": preset, "seed": seed, "policy": m["policy"]}
+                      *policy, *ff])
+        row = {"preset": label[preset], "seed": seed, "policy": m["policy"]}
         for k, _ in FIELDS:
             row[k] = m[k]
             row[f"episode_{k}"] = episodes[seed][k]
@@ -98,7 +105,7 @@ def main():
         row["lost_steps"] = sum(m["vehicles"]["lost_steps"])
         row["refused_reports"] = sum(m["vehicles"]["refused_reports"])
         rows.append(row)
-    with open(os.path.join(a.out, "vehicles.csv"), "w", newline="") as f:
+    with open(os.path.join(a.out, f"vehicles{tag}.csv"), "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
@@ -115,15 +122,15 @@ def main():
             m, h = mean_ci([get(r, k) for r in rows if r["preset"] == name])
             cells.append(f"{m:.3f} ± {h:.3f}" if k.startswith("ee") else f"{m:.2f} ± {h:.2f}")
         return cells
-    model_rows = [r for r in rows if r["preset"] == a.presets[0]]
+    model_rows = [r for r in rows if r["preset"] == label[a.presets[0]]]
     cells = []
     for k, _ in FIELDS:
         m, h = mean_ci([r[f"episode_{k}"] for r in model_rows])
         cells.append(f"{m:.3f} ± {h:.3f}" if k.startswith("ee") else f"{m:.2f} ± {h:.2f}")
     lines.append("| model (`glo episode`) | " + " | ".join(cells) + " |")
     for p in a.presets:
-        lines.append(f"| {p} | " + " | ".join(table_row(p, lambda r, k: r[k])) + " |")
-    equal = {p: sum(r["equals_episode"] for r in rows if r["preset"] == p) for p in a.presets}
+        lines.append(f"| {label[p]} | " + " | ".join(table_row(label[p], lambda r, k: r[k])) + " |")
+    equal = {label[p]: sum(r["equals_episode"] for r in rows if r["preset"] == label[p]) for p in a.presets}
     lines += ["", "Missions equal to `glo episode` to 1e-6 (every figure above): "
               + ", ".join(f"{p} {n}/{len(a.seeds)}" for p, n in equal.items()) + "."]
     lost = sum(r["lost_steps"] for r in rows)
@@ -131,7 +138,7 @@ def main():
     lines += ["", f"Vehicle positions lost in {lost} UAV-steps and refused {refused} times over all missions.",
               "", "Command: `python3 scripts/bench_vehicles.py " + " ".join(sys.argv[1:]) + "`"]
     text = "\n".join(lines) + "\n"
-    with open(os.path.join(a.out, "vehicles.md"), "w") as f:
+    with open(os.path.join(a.out, f"vehicles{tag}.md"), "w") as f:
         f.write(text)
     print(text)
 

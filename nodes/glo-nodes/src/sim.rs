@@ -1735,6 +1735,91 @@ mod tests {
     }
 
     #[test]
+    fn with_a_vehicle_source_the_step_waits_for_the_vehicles_and_flies_where_they_are() {
+        let m = model(&["time.steps=10", "time.t_total_s=5"]);
+        let source = VehicleSource::Px4Dds {
+            namespaces: Vec::new(),
+        };
+        let mut core = core(&m).with_vehicle_source(&source);
+        let report = |t_us: u64, x: f64, y: f64| Report {
+            time_us: t_us,
+            enu: [x, y, 150.0],
+            velocity_enu: [3.0, 4.0, 0.0],
+        };
+        let _ = core.state();
+        let a = core.env().association().to_vec();
+        core.file(
+            None,
+            Input::Association(Association {
+                mission: MISSION.0,
+                step: 0,
+                uav_of_ed: a,
+                ..Default::default()
+            }),
+            false,
+        )
+        .unwrap();
+        for u in 0..2 {
+            let [_, lora] = answers(&m, u, &m.starts[u], &Action::default(), 0);
+            core.file(Some(GW), lora, false).unwrap();
+        }
+        // No setpoint is needed: the vehicles' positions at the end of step 0 are.
+        assert!(!core.step_complete());
+        assert_eq!(
+            core.missing(),
+            ["UAV 0's vehicle position", "UAV 1's vehicle position"]
+        );
+        // The start report (stamp 0) and a report of another step fill nothing.
+        let start = report(0, m.starts[0].x, m.starts[0].y);
+        assert_eq!(
+            core.file(None, Input::Position(0, start), false),
+            Ok(Filed::OtherStep(0))
+        );
+        // A NaN is refused and counted, never filed.
+        let e = core
+            .file(
+                None,
+                Input::Position(0, report(500_000, f64::NAN, 1.0)),
+                false,
+            )
+            .unwrap_err();
+        assert!(
+            matches!(e, InputError::Report(ReportError::NotFinite { uav: 0, .. })),
+            "{e}"
+        );
+        // UAV 0 ends step 0 outside the area (x < 0), UAV 1 at (40, 30).
+        let p0 = report(500_000, -2.0, m.starts[0].y);
+        let p1 = report(500_000, 40.0, 30.0);
+        assert_eq!(
+            core.file(None, Input::Position(0, p0), false),
+            Ok(Filed::Taken)
+        );
+        assert_eq!(
+            core.file(None, Input::Position(1, p1), false),
+            Ok(Filed::Taken)
+        );
+        assert!(core.step_complete());
+        let metrics = core.step().unwrap();
+        assert_eq!(core.env().positions()[0], Vector2::new(-2.0, m.starts[0].y));
+        assert_eq!(core.env().positions()[1], Vector2::new(40.0, 30.0));
+        assert_eq!(metrics.outside_area, [true, false]);
+        assert_eq!(metrics.position_lost, [false, false]);
+        // Propulsion at the measured 5 m/s (eq. 24).
+        let want = glo_model::propulsion::power(&m.scenario.propulsion, 5.0);
+        assert_eq!(core.env().propulsion_power(), [want, want]);
+        assert_eq!(core.rejected(), 1);
+        // A vehicle silent for the lease is lost: the step no longer waits for it.
+        let _ = core.state();
+        core.expire_vehicles(Instant::now() + Duration::from_secs(2), false);
+        assert_eq!(core.vehicles_lost(), [true, true]);
+        assert!(!core
+            .missing()
+            .iter()
+            .any(|t| t.contains("vehicle position")));
+        assert_eq!(core.vehicle_log().unwrap().events.len(), 2);
+    }
+
+    #[test]
     fn a_lost_gateway_flies_no_ed_and_rejoins_after_answering_a_current_step() {
         let m = model(&["time.steps=10", "time.t_total_s=5"]);
         let mut core = core(&m);

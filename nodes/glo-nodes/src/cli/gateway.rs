@@ -181,7 +181,8 @@ pub(super) fn run(cli: Cli) -> Result<()> {
                     origin,
                     key,
                     takeoff_alt_m: model.scenario.uav.altitude_m,
-                    velocity_feed_forward: cli.velocity_feed_forward,
+                    velocity_feed_forward: cli.velocity_feed_forward
+                        || r.file.gateway.velocity_feed_forward.unwrap_or(false),
                 })?,
                 pose_from_autopilot: cli.pose_source == "mavlink",
             })
@@ -194,7 +195,8 @@ pub(super) fn run(cli: Cli) -> Result<()> {
                 .px4_namespace
                 .clone()
                 .unwrap_or_else(|| glo_msgs::px4_msgs::sitl_namespace(cli.uav as u32)),
-            velocity_feed_forward: cli.velocity_feed_forward,
+            velocity_feed_forward: cli.velocity_feed_forward
+                || r.file.gateway.velocity_feed_forward.unwrap_or(false),
         });
     let topics = r.topics(model.steps())?;
     dds::run_node(
