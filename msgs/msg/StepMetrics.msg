@@ -26,7 +26,10 @@ float64[] reward
 bool done
 # Per UAV: whether its gateway was up during the step (a lost gateway serves no ED).
 bool[] gateway_up
-# With a vehicle source (sim_node --vehicle-source mavlink|px4-dds), per UAV: whether its vehicle
+# Per UAV: D_safe,u[t], whether it came closer than D_safe to another UAV (with a vehicle source:
+# where the vehicles ended the step; the model's own moves also flag a move it had to slow down).
+bool[] collision
+# With a vehicle source (sim_node --vehicle-source mavlink|px4-dds|ros-pose), per UAV: whether its vehicle
 # ended the step outside the area (eqs. 4-5 are checks then, never clamps), and whether its
 # position was lost (no good report for 1 s; the last good one was used). Empty without one.
 bool[] outside_area

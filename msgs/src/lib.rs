@@ -273,6 +273,8 @@ pub mod glo_msgs {
         pub done: bool,
         /// Per UAV: whether its gateway was up during the step.
         pub gateway_up: Vec<bool>,
+        /// Per UAV: D_safe,u[t] (closer than D_safe to another UAV).
+        pub collision: Vec<bool>,
         /// With a vehicle source: per UAV, whether its vehicle ended the step outside the area.
         pub outside_area: Vec<bool>,
         /// With a vehicle source: per UAV, whether its vehicle's position was lost (no good

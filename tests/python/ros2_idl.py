@@ -119,6 +119,7 @@ class StepMetrics(IdlStruct, typename=dds_type_name("glo_msgs", "StepMetrics")):
     reward: sequence[float64] = field(default_factory=list)
     done: bool = False
     gateway_up: sequence[bool] = field(default_factory=list)
+    collision: sequence[bool] = field(default_factory=list)
     outside_area: sequence[bool] = field(default_factory=list)
     position_lost: sequence[bool] = field(default_factory=list)
 

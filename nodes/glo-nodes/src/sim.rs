@@ -988,6 +988,7 @@ impl SimCore {
             reward: m.reward.clone(),
             done: m.done,
             gateway_up: self.up.clone(),
+            collision: m.collision.clone(),
             outside_area: if self.vehicles.is_some() {
                 m.outside_area.clone()
             } else {

@@ -15,8 +15,8 @@
 //!   type_mask set, else it is refused; in offboard and armed it is followed;
 //! - offboard-loss failsafe (COM_OF_LOSS_T = 1 s): without setpoints for 1 s it leaves offboard
 //!   and holds position (`crate::standin::Offboard`);
-//! - LOCAL_POSITION_NED (with the ground velocity) after every step, and in real time at 20 Hz,
-//!   on its link and on the telemetry link; HEARTBEAT on both.
+//! - LOCAL_POSITION_NED (with the ground velocity) after every step and repeated at 20 Hz, on its
+//!   link and on the telemetry link; HEARTBEAT on both.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -285,7 +285,6 @@ fn worker(
         if s.rules.tick(now) {
             tracing::warn!(uav, "offboard lost (no setpoint for 1 s): holding position");
         }
-        let flying = matches!(role, Worker::Flying { .. });
         let repeat = now >= next_report;
         if repeat {
             next_report = now + REPORT_PERIOD;
@@ -328,9 +327,10 @@ fn worker(
             next_hb = now + Duration::from_secs(1);
         }
         if let Some(r) = report {
-            // Each new report once; a flying vehicle repeats its last at 20 Hz (lost datagrams,
-            // a reader that joins late).
-            if last_report != Some(r.time_us) || (flying && repeat) {
+            // Each new report at once, and the last one repeated at 20 Hz, as PX4 streams
+            // LOCAL_POSITION_NED (lost datagrams, a reader that joins late, and a companion
+            // that holds when positions stop).
+            if last_report != Some(r.time_us) || repeat {
                 let n = enu_to_ned(r.enu, origin);
                 let v = enu_to_ned(r.velocity_enu, [0.0; 3]);
                 let msg = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {

@@ -572,6 +572,7 @@ mod tests {
                 "/uav0/setpoint",
                 "/uav0/lora_config",
                 "/uav0/gateway_heartbeat",
+                "/uav0/vehicle_pose",
                 "/uav1/pose",
                 "/uav1/neighbours",
                 "/uav1/status",
@@ -579,6 +580,7 @@ mod tests {
                 "/uav1/setpoint",
                 "/uav1/lora_config",
                 "/uav1/gateway_heartbeat",
+                "/uav1/vehicle_pose",
             ]
         );
         // The typed accessors and the runtime list agree, name, type and QoS.
@@ -596,6 +598,7 @@ mod tests {
             t.setpoint(1).erased(),
             t.lora_config(1).erased(),
             t.gateway_heartbeat(1).erased(),
+            t.vehicle_pose(1).erased(),
         ];
         for x in typed {
             let a = all.iter().find(|a| a.name == x.name).unwrap();
@@ -608,6 +611,7 @@ mod tests {
         assert_eq!(t.lora_config(0).erased().ty, MsgType::LoraConfig);
         assert_eq!(t.heartbeat().qos, qos::heartbeat());
         assert_eq!(t.heartbeat().erased().ty, MsgType::Heartbeat);
+        assert_eq!(t.vehicle_pose(0).qos, qos::sensor());
         assert_eq!(t.neighbours(0).erased().ty, MsgType::PoseArray);
         assert_eq!(t.neighbours(0).qos, qos::step(400));
         assert_eq!(t.gateway_heartbeat(3).ros(), "/uav3/gateway_heartbeat");
