@@ -4,6 +4,9 @@
   (pymavlink checks every CRC), answers the OFFBOARD and ARM commands, and its decoded NED
   setpoints equal the mission's ENU setpoints (the next positions of `glo episode --trace`,
   within float32 rounding); the stream rate is at least the configured one.
+- pymavlink plays UAV 0's autopilot for the sim (`sim_node --vehicle-source mavlink`): the sim
+  reports the UAV where its LOCAL_POSITION_NED says, read by Cyclone DDS, and refuses a NaN; and
+  as PX4 it falls silent, and the gateway holds.
 - pymavlink plays the companion computer for the sim node's stand-in PX4 (`sim_node
   --mavlink-vehicle`): OFFBOARD is refused before setpoints have streamed for 1 s, accepted
   after; garbage bytes, a truncated frame, an other-dialect message and a GLOBAL-frame setpoint
@@ -380,3 +383,46 @@ def test_the_gateway_holds_when_the_autopilot_stops_reporting_its_position(tmp_p
     assert held and all(s[1:] == (5.0, 0.0, last_policy[2]) for s in held), held[:3]
     assert resumed and all(s[1:] == last_policy for s in resumed)
     assert "holding at the last known position" in (tmp_path / "gateway.err").read_text()
+
+
+def test_the_sim_takes_the_uavs_position_from_pymavlinks_local_position_ned(tmp_path, monkeypatch):
+    # pymavlink is UAV 0's autopilot: it sends LOCAL_POSITION_NED (system 1) to the sim's
+    # position link, 20 m north and 10 m east of the UAV's start, then once a NaN. The sim
+    # (`--vehicle-source mavlink`, real time) reports the UAV there on /uav0/pose (read by
+    # Cyclone DDS) and refuses the NaN.
+    from test_dds_interop import CYCLONEDDS_URI, Inbox, step_of
+    import ros2_idl as idl
+    monkeypatch.setenv("CYCLONEDDS_URI", CYCLONEDDS_URI)
+    from cyclonedds.domain import DomainParticipant
+    port, domain = 14680, 136
+    steps = ["--set", "time.steps=20", "--set", "time.t_total_s=10"]
+    common = ["--uavs", "1", "--eds", "30", "--seed", "41", *steps, "--domain-id", str(domain), "--loopback"]
+    dp = DomainParticipant(domain)
+    pose = Inbox(dp, "rt/uav0/pose", idl.PoseStamped)
+    px4 = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
+    sim = node("sim_node", *common, "--vehicle-source", "mavlink", "--vehicle-url", f"udpin:127.0.0.1:{port}")
+    assoc = node("association_node", *common)
+    gw = node("gateway_node", *common, "--uav", "0", "--policy", "heuristic")
+    try:
+        t0 = time.monotonic()
+        sent_nan = False
+        while sim.poll() is None:
+            assert time.monotonic() - t0 < 40, "the mission did not end"
+            if not sent_nan and time.monotonic() - t0 > 5:
+                px4.mav.local_position_ned_send(0, float("nan"), 10.0, -150.0, 0, 0, 0)
+                sent_nan = True
+            px4.mav.local_position_ned_send(int((time.monotonic() - t0) * 1000), 20.0, 10.0, -150.0, 0, 0, 0)
+            pose.poll()
+            time.sleep(0.05)
+        out, _ = sim.communicate(timeout=10)
+        pose.poll()
+    finally:
+        stop(gw, assoc, sim)
+        dp.__del__()
+    assert sim.returncode == 0
+    summary = json.loads(out)
+    assert summary["vehicles"]["source"] == "mavlink" and summary["vehicles"]["refused_reports"] == [1], summary
+    start = next(p for p in pose.samples if step_of(p.header) == 0).pose.position
+    later = [(p.pose.position.x - start.x, p.pose.position.y - start.y) for p in pose.samples
+             if step_of(p.header) >= 4]
+    assert later and all(d == (10.0, 20.0) for d in later), later[:5]
