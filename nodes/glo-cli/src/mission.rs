@@ -278,15 +278,7 @@ pub fn mission(args: MissionArgs) -> Result<()> {
     };
     let vehicle = match (&args.mavlink, closed_loop) {
         (_, Some(_)) => None,
-        (Some(url), None) => {
-            let rest = url.strip_prefix("udpin:").with_context(|| {
-                format!("--mavlink {url}: the sim node plays the vehicles over UDP only: use udpin:HOST:PORT")
-            })?;
-            let (_, port) = rest
-                .rsplit_once(':')
-                .with_context(|| format!("--mavlink {url} has no :PORT"))?;
-            Some(format!("udpout:127.0.0.1:{port}"))
-        }
+        (Some(url), None) => Some(format!("udpout:127.0.0.1:{}", udp_port(url)?)),
         (None, None) => None,
     };
     let signing_key = args

@@ -556,9 +556,9 @@ pub async fn run(
         }
         while let Some(c) = gw.poll() {
             let t = c.step as usize;
+            // The move's velocity, the feed-forward of the autopilot links.
+            let v = (c.setpoint - gw.last_position()) / dt;
             if let Some(l) = &link {
-                let pos = gw.last_position();
-                let v = (c.setpoint - pos) / dt;
                 l.companion.set_setpoint(
                     [c.setpoint.x, c.setpoint.y, h],
                     c.yaw,
@@ -567,7 +567,6 @@ pub async fn run(
                 );
             }
             if let (Some(l), Some(o)) = (&mut px4_link, &px4) {
-                let v = (c.setpoint - gw.last_position()) / dt;
                 l.set_setpoint(
                     [c.setpoint.x, c.setpoint.y, h],
                     c.yaw,

@@ -29,7 +29,9 @@ use glo_ros::px4 as topics;
 use ros2_client::{Node, Publisher, Subscription};
 
 use crate::dynamics::DynamicsCfg;
-use crate::mavlink_link::{enu_to_ned, ned_to_enu, yaw_enu_to_ned, PX4_MAIN_MODE_OFFBOARD};
+use crate::mavlink_link::{
+    enu_to_ned, ned_to_enu, yaw_enu_to_ned, COMPANION_COMPONENT, PX4_MAIN_MODE_OFFBOARD,
+};
 use crate::standin::{Flight, Offboard, Report};
 
 /// How often the gateway streams `OffboardControlMode` and repeats its setpoint (PX4 needs
@@ -37,8 +39,6 @@ use crate::standin::{Flight, Offboard, Report};
 pub const STREAM_PERIOD: Duration = Duration::from_millis(100);
 /// The gateway holds when its vehicle's position is this old.
 pub const POSITION_LOSS: Duration = Duration::from_secs(1);
-/// The component id of the gateway as a companion computer (MAV_COMP_ID_ONBOARD_COMPUTER).
-pub const COMPANION_COMPONENT: u16 = 191;
 
 /// UAV `u`'s PX4 namespace: the SITL instance's (none for 0, `px4_N` for N > 0), unless
 /// `namespaces` names them.
@@ -335,7 +335,7 @@ impl Px4Link {
                     target_system: self.target_system,
                     target_component: 1,
                     source_system: self.target_system,
-                    source_component: COMPANION_COMPONENT,
+                    source_component: u16::from(COMPANION_COMPONENT),
                     from_external: true,
                     ..Default::default()
                 })

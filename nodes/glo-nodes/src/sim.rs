@@ -539,7 +539,9 @@ impl SimCore {
 
     /// Whether the association and the answers of every gateway that is up are in.
     pub fn step_complete(&self) -> bool {
-        self.inputs.complete_for(&self.up, &self.vehicles_lost())
+        // Without a vehicle source no vehicle is lost (an empty slice reads as all false).
+        let lost = self.vehicles.as_ref().map_or(&[][..], VehicleWatch::lost);
+        self.inputs.complete_for(&self.up, lost)
     }
 
     /// The topics still missing for the step (of the gateways that are up).

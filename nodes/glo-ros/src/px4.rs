@@ -24,13 +24,11 @@ use crate::topics::TopicName;
 use crate::Result;
 
 /// The QoS of what PX4 reads (`/fmu/in/*`): best effort, volatile, keep last 1 on our
-/// writers. PX4's readers are best effort and volatile, so any writer matches; the offboard
-/// stream repeats every 100 ms, so a lost sample is replaced within a period.
+/// writers, the suite's heartbeat profile (`qos::heartbeat`). PX4's readers are best effort and
+/// volatile, so any writer matches; the offboard stream repeats every 100 ms, so a lost sample
+/// is replaced within a period.
 pub fn to_px4() -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability_best_effort()
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 1 })
+    crate::qos::heartbeat()
 }
 
 /// The QoS of what PX4 writes (`/fmu/out/*`): PX4's writers are best effort and transient
