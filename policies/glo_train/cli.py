@@ -3,6 +3,7 @@
     glo-train LEARNER [--uavs U] [--eds V] [--steps 2e6] [--seed S] [--set key=value ...] --out DIR
     glo-train export DIR/checkpoint.pt --out policies/NAME.onnx
     glo-train plot DIR [DIR ...] --out training.png
+    glo-train bench [--learner NAME|all] [--uavs U] [--eds V] [--threads N] --out results/bench
 
 LEARNER is one of the registry's learners (``glo_train.learners.REGISTRY``: mappo, ippo, ...);
 every hyperparameter of its ``Config`` is a flag with its help line (``glo-train mappo --help``).
@@ -40,8 +41,16 @@ def main(argv: list[str] | None = None) -> int:
     pl = sub.add_parser("plot", help="plot the training curves of one run, or of several on shared axes, to PNG")
     pl.add_argument("run", nargs="+", help="run directories (progress.jsonl in each)")
     pl.add_argument("--out", required=True)
+    from .bench import add_parser as add_bench
+
+    add_bench(sub)
     args = ap.parse_args(argv)
 
+    if args.command == "bench":
+        from .bench import main as bench_main
+
+        args.argv = list(sys.argv[1:] if argv is None else argv)[1:]
+        return bench_main(args)
     if args.command in REGISTRY:
         mod = learner(args.command)
         cfg = from_args(mod.Config, args)

@@ -1,5 +1,6 @@
-"""The batch of training environments: ``num_envs`` glo_env environments that each fly one whole
-episode per update, on the layouts of ``Config.layouts``; and the scenario overrides of a config."""
+"""The batch of training environments: ``num_envs`` glo_env environments stepped by one Rust call
+(``glo_env.VecEnv`` with a layout schedule), each flying one whole episode per update on the
+layouts of ``Config.layouts``; and the scenario overrides of a config."""
 
 from __future__ import annotations
 
@@ -21,47 +22,71 @@ def scenario_sets(cfg) -> list[str]:
 
 class Episodes:
     """``num_envs`` environments that each fly one whole episode per update, on the layouts of
-    ``Config.layouts`` (one ``glo_env.VecEnv`` of one environment per layout seed). With
-    ``layouts = 0`` every environment flies a fresh ED layout every episode (scenario seeds
-    LAYOUT_SEED_BASE x seed + k, disjoint from the evaluation and test seeds); ``layouts = K``
-    cycles the fixed seeds seed .. seed + K - 1.
+    ``Config.layouts``, stepped together by one ``glo_env.VecEnv`` (one Rust call a step, the GIL
+    released, results written into the caller's arrays). With ``layouts = 0`` every environment
+    flies a fresh ED layout every episode (scenario seeds LAYOUT_SEED_BASE x seed + k, disjoint
+    from the evaluation and test seeds); ``layouts = K`` cycles the fixed seeds seed .. seed + K - 1.
+    Update u's episode in environment i flies the layout of ``layout_seeds(u)[i]``, exactly as
+    ``glo_env.VecEnv(1, seed=that seed)`` (and ``glo episode --seed``) flies it.
 
     The return-to-home failsafe (``mobility.return_to_home``) is refused: it would replace the
     sampled move, and a learner must be credited with the move that was flown."""
 
-    def __init__(self, cfg):
+    def __init__(self, cfg, threads: int = 1):
         self.cfg, self.sets = cfg, scenario_sets(cfg)
-        probe = glo_env.VecEnv(1, seed=cfg.seed, sets=self.sets)
-        if tomllib.loads(probe.scenario.toml)["mobility"]["return_to_home"]:
+        if any(s.split("=", 1)[0].strip() == "seed" for s in self.sets):
+            raise ValueError("sets: seed= is not a training key (the training layouts are chosen by --seed and --layouts)")
+        c = cfg
+        sched = ({"layout_seeds": [c.seed + k for k in range(c.layouts)]} if c.layouts > 0
+                 else {"layout_base": LAYOUT_SEED_BASE * c.seed})
+        self.vec = glo_env.VecEnv(cfg.num_envs, threads=threads, sets=self.sets, **sched)
+        if tomllib.loads(self.vec.scenario.toml)["mobility"]["return_to_home"]:
             raise ValueError("mobility.return_to_home is on: the failsafe replaces the sampled move, so it is refused in training")
-        self.n, self.u, self.obs_dim, self.state_dim = cfg.num_envs, probe.n_agents, probe.obs_dim, probe.state_dim
-        self.nvec = [int(x) for x in probe.action_nvec]
-        self.steps = probe.episode_length
-        self.scenario = probe.scenario
-        self.vecs: list = []
+        v = self.vec
+        self.n, self.u, self.obs_dim, self.state_dim = cfg.num_envs, v.n_agents, v.obs_dim, v.state_dim
+        self.nvec = [int(x) for x in v.action_nvec]
+        self.steps = v.episode_length
+        self.scenario = v.scenario
+        # The first observation of the next update's episodes (the batch resets itself at T).
+        self.obs = np.zeros((self.n, self.u, self.obs_dim), np.float32)
+        self.state = np.zeros((self.n, self.state_dim), np.float32)
+        self.done = np.zeros(self.n, bool)
+        self.round = None  # the update whose episodes the batch is at
 
     def layout_seeds(self, update: int) -> list[int]:
         """The scenario seed of each environment's episode in update ``update``."""
-        c = self.cfg
-        if c.layouts > 0:
-            return [c.seed + (update * c.num_envs + i) % c.layouts for i in range(c.num_envs)]
-        return [LAYOUT_SEED_BASE * c.seed + update * c.num_envs + i for i in range(c.num_envs)]
+        return [self.vec.layout_seed(i, update) for i in range(self.n)]
 
     def layout_description(self):
         """How the training layouts are chosen, for the model card."""
         c = self.cfg
         return [c.seed + k for k in range(c.layouts)] if c.layouts else f"fresh per episode: scenario seeds {LAYOUT_SEED_BASE * c.seed} + k"
 
-    def reset(self, update: int):
-        """Starts update ``update``'s episodes; returns (obs [E, U, D], state [E, S])."""
-        self.vecs = [glo_env.VecEnv(1, seed=s, sets=self.sets) for s in self.layout_seeds(update)]
-        outs = [v.reset() for v in self.vecs]
-        return np.concatenate([o[0] for o in outs]), np.concatenate([o[1] for o in outs])
+    def start(self, update: int, obs: np.ndarray, state: np.ndarray) -> None:
+        """Writes the first obs [E, U, D] and state [E, S] of update ``update``'s episodes into
+        ``obs`` and ``state`` (restarting the batch there unless it already is: after update
+        u - 1's last step every environment has begun update u's episode)."""
+        if self.round != update:
+            self.vec.reset(update)
+            self.vec.observe_into(self.obs, self.state)
+        obs[...] = self.obs
+        state[...] = self.state
+        self.round = update
 
-    def step(self, actions: np.ndarray):
-        """One step of every environment with actions [E, U, 4]; returns (obs, state, reward
-        [E, U], done [E], info of [E] arrays)."""
-        outs = [v.step(actions[k : k + 1]) for k, v in enumerate(self.vecs)]
-        obs, state, reward, done = (np.concatenate([o[i] for o in outs]) for i in range(4))
-        info = {key: np.concatenate([o[4][key] for o in outs]) for key in outs[0][4]}
-        return obs, state, reward, done, info
+    def step(self, actions: np.ndarray, obs: np.ndarray, state: np.ndarray, reward: np.ndarray):
+        """One step of every environment with actions [E, U, 4] (int64): writes the next obs,
+        state (None: into the batch's own carry, for the step that ends the episodes) and reward
+        [E, U]; returns (done [E] bool, the ended episodes' figures or None)."""
+        if obs is None:
+            obs, state = self.obs, self.state
+        finals = self.vec.step_into(actions, obs, state, reward, self.done)
+        if finals is not None:
+            self.round += 1
+        return self.done, finals
+
+    def reset(self, update: int):
+        """Restarts at update ``update``'s episodes; returns (obs [E, U, D], state [E, S])."""
+        obs, state = np.empty_like(self.obs), np.empty_like(self.state)
+        self.round = None
+        self.start(update, obs, state)
+        return obs, state

@@ -109,6 +109,32 @@ class QAgent(nn.Module):
         agent = torch.arange(self.n_agents).expand(obs.shape[:-1])
         return self(obs, agent)
 
+    def features_all(self, obs: torch.Tensor) -> torch.Tensor:
+        """The last hidden layer of every agent: obs [..., U, D] -> [..., U, hidden]."""
+        agent = torch.arange(self.n_agents).expand(obs.shape[:-1])
+        one_hot = (agent.unsqueeze(-1) == torch.arange(self.n_agents, dtype=agent.dtype)).to(obs.dtype)
+        return self.net[:-1](torch.cat([obs, one_hot], -1))
+
+    def head(self, z: torch.Tensor) -> torch.Tensor:
+        """Q over every flat action from the last hidden layer: [..., hidden] -> [..., n_actions]."""
+        return self.net[-1](z)
+
+    @torch.no_grad()
+    def greedy_of(self, z: torch.Tensor, chunk: int = 256) -> torch.Tensor:
+        """argmax_a Q(a) from the last hidden layer, z [..., hidden] -> [...] flat actions, in
+        row chunks that keep the [chunk, n_actions] values in cache (no graph)."""
+        out = self.net[-1]
+        rows = z.reshape(-1, z.shape[-1])
+        best = torch.cat([torch.addmm(out.bias, c, out.weight.t()).argmax(-1) for c in rows.split(chunk)])
+        return best.reshape(z.shape[:-1])
+
+    def q_of(self, z: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Q of one flat action per row, from the last hidden layer: z [..., hidden], action [...]
+        -> [...]; equals ``head(z).gather(action)`` without forming (or differentiating) the
+        other actions' values."""
+        out = self.net[-1]
+        return (z * out.weight[action]).sum(-1) + out.bias[action]
+
 
 class VdnMixer(nn.Module):
     """VDN: Q_tot = sum_u Q_u (Sunehag et al. 2018)."""
@@ -162,3 +188,22 @@ class ComaCritic(nn.Module):
 
     def forward(self, state, obs, actions):
         return self.net(self.inputs(state, obs, actions))
+
+    def features(self, state, obs, actions) -> torch.Tensor:
+        """The last hidden layer [..., U, hidden] of the critic's inputs."""
+        return self.net[:-1](self.inputs(state, obs, actions))
+
+    def q_of(self, z: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Q of one flat action per row from the last hidden layer (``forward(..).gather``
+        without the other actions' values): z [..., hidden], action [...] -> [...]."""
+        out = self.net[-1]
+        return (z * out.weight[action]).sum(-1) + out.bias[action]
+
+    @torch.no_grad()
+    def expected_q(self, z: torch.Tensor, pi: torch.Tensor, chunk: int = 256) -> torch.Tensor:
+        """sum_a pi(a) Q(a) per row, COMA's counterfactual baseline: z [..., hidden], pi [...,
+        n_actions] -> [...], as (pi W) . z + pi . b in row chunks (no graph, no Q table)."""
+        out = self.net[-1]
+        zr, pr = z.reshape(-1, z.shape[-1]), pi.reshape(-1, pi.shape[-1])
+        parts = [((p @ out.weight) * zc).sum(-1) + p @ out.bias for zc, p in zip(zr.split(chunk), pr.split(chunk))]
+        return torch.cat(parts).reshape(z.shape[:-1])

@@ -169,3 +169,61 @@ def test_vec_env_on_two_threads_equals_one():
         assert np.array_equal(a[4]["ee_sys"], b[4]["ee_sys"])
     with pytest.raises(ValueError, match="threads"):
         glo_env.VecEnv(1, uavs=2, eds=40, threads=0)
+
+
+LAYOUT_SETS = ["time.steps=12", "time.t_total_s=6.0", "ed.count=20"]
+
+
+@pytest.mark.parametrize("schedule", [{"layout_base": 5000}, {"layout_seeds": [11, 12, 13]}])
+def test_layout_batch_flies_exactly_the_single_layout_episodes(rng, schedule):
+    """One VecEnv with a layout schedule, stepped through three rounds of episodes (auto-reset at
+    T), equals one VecEnv(1, seed=S) per episode (what glo-train flew before, one per environment
+    and layout): the same obs, state, reward, done and final figures, bit for bit."""
+    n = 4
+    batch = glo_env.VecEnv(n, sets=LAYOUT_SETS, **schedule)
+    T = batch.episode_length
+    obs, state = batch.reset()
+    reward, done = np.zeros((n, 2), np.float32), np.zeros(n, bool)
+    want_seeds = [5000 + k * n + i for k in range(3) for i in range(n)] if "layout_base" in schedule else [
+        schedule["layout_seeds"][(k * n + i) % 3] for k in range(3) for i in range(n)]
+    assert [batch.layout_seed(i, k) for k in range(3) for i in range(n)] == want_seeds
+    for k in range(3):
+        singles = [glo_env.VecEnv(1, seed=batch.layout_seed(i, k), sets=LAYOUT_SETS) for i in range(n)]
+        ref = [s.reset() for s in singles]
+        np.testing.assert_array_equal(obs, np.concatenate([r[0] for r in ref]))
+        np.testing.assert_array_equal(state, np.concatenate([r[1] for r in ref]))
+        for t in range(T):
+            a = batch.sample_actions(rng)
+            outs = [s.step(a[i : i + 1]) for i, s in enumerate(singles)]
+            finals = batch.step_into(a, obs, state, reward, done)
+            np.testing.assert_array_equal(reward, np.concatenate([o[2] for o in outs]))
+            np.testing.assert_array_equal(done, np.concatenate([o[3] for o in outs]))
+            if t < T - 1:
+                assert finals is None
+                np.testing.assert_array_equal(obs, np.concatenate([o[0] for o in outs]))
+                np.testing.assert_array_equal(state, np.concatenate([o[1] for o in outs]))
+            else:
+                assert done.all()
+                for _name, key, _doc in glo_env.EPISODE_METRICS:
+                    np.testing.assert_array_equal(finals[key], np.concatenate([o[4][key] for o in outs]), err_msg=key)
+                assert list(finals["episodes_done"]) == [k + 1] * n
+    # reset(episode) starts every environment at that round's layouts
+    obs2, _ = batch.reset(2)
+    np.testing.assert_array_equal(obs2, np.concatenate([glo_env.VecEnv(1, seed=batch.layout_seed(i, 2), sets=LAYOUT_SETS).reset()[0] for i in range(n)]))
+
+
+def test_layout_batch_refuses_bad_outputs_and_schedules():
+    batch = glo_env.VecEnv(2, sets=LAYOUT_SETS, layout_base=1)
+    a = np.zeros((2, 2, 4), np.int64)
+    with pytest.raises(ValueError, match="obs has"):
+        batch.step_into(a, np.zeros((1, 2, batch.obs_dim), np.float32), np.zeros((2, batch.state_dim), np.float32),
+                        np.zeros((2, 2), np.float32), np.zeros(2, bool))
+    with pytest.raises(TypeError):  # float64 where float32 is written
+        batch.step_into(a, np.zeros((2, 2, batch.obs_dim)), np.zeros((2, batch.state_dim), np.float32),
+                        np.zeros((2, 2), np.float32), np.zeros(2, bool))
+    with pytest.raises(ValueError, match="at least one"):
+        glo_env.VecEnv(2, sets=LAYOUT_SETS, layout_seeds=[])
+    with pytest.raises(ValueError, match="not both"):
+        glo_env.VecEnv(2, sets=LAYOUT_SETS, layout_seeds=[1], layout_base=3)
+    with pytest.raises(ValueError, match="seed="):
+        glo_env.VecEnv(2, sets=[*LAYOUT_SETS, "seed=4"], layout_base=3)

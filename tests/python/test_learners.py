@@ -106,6 +106,10 @@ def assert_same_rows(ref, got, rows, rtol=1e-5):
             assert np.isclose(float(a[k]), float(b[k]), rtol=rtol, atol=1e-8), (i, k, a[k], b[k])
 
 
+# The references were written with the PPO settings of their time (the defaults before issue 24).
+REFERENCE_PPO = {"num_envs": 4, "ppo_epochs": 5, "num_minibatches": 4}
+
+
 def test_mappo_reproduces_the_first_update_from_before_the_package_split(tmp_path):
     # data/mappo_reference_progress.csv was written by `glo-train mappo --steps 12800
     # --num-envs 4 --seed 3` at commit 6253aae, when GLo-MAPPO was one train() in mappo.py, on
@@ -117,7 +121,7 @@ def test_mappo_reproduces_the_first_update_from_before_the_package_split(tmp_pat
     # 2026-12-19). The whole curve is pinned by the next test, with portable kernels.
     from glo_train.learners.mappo import Config, train
 
-    train(Config(total_steps=12800, num_envs=4, seed=3, progress=False), tmp_path)
+    train(Config(total_steps=12800, seed=3, progress=False, **REFERENCE_PPO), tmp_path)
     ref = list(csv.DictReader(open(DATA / "mappo_reference_progress.csv")))
     got = list(csv.DictReader(open(tmp_path / "progress.csv")))
     assert len(got) == len(ref) == 8
@@ -129,13 +133,16 @@ def test_mappo_reproduces_the_first_update_from_before_the_package_split(tmp_pat
 PORTABLE = {"ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 TRAIN_12800 = (
     "import sys; from pathlib import Path; from glo_train.learners.mappo import Config, train; "
-    "train(Config(total_steps=12800, num_envs=4, seed=3, progress=False), Path(sys.argv[1]))"
+    f"train(Config(total_steps=12800, seed=3, progress=False, **{REFERENCE_PPO!r}), Path(sys.argv[1]))"
 )
 
 
 def test_mappo_reproduces_its_whole_curve_with_portable_kernels(tmp_path):
-    # data/mappo_portable_progress.csv was written on 2026-12-19 with the code of 94cecdc by
-    # TRAIN_12800 under PORTABLE, i.e. by this test; two runs gave the same file.
+    # data/mappo_portable_progress.csv was written on 2026-12-22 by TRAIN_12800 under PORTABLE,
+    # i.e. by this test, with issue 24's rollout (the batched Rust step, the critic evaluated on
+    # the whole rollout in one call); two runs gave the same file. Against the file of 2026-12-19
+    # (code of 94cecdc, the critic called once a step) the first row differs by about 1e-8
+    # relative: the last bits of the batched critic's matrix products, which training amplifies.
     import os
 
     env = dict(os.environ, **PORTABLE)

@@ -4,6 +4,10 @@
 //! actions gives the same numbers bit for bit. An environment whose episode ends is reset at
 //! once (its next episode's streams follow from the episode number); the step's figures and the
 //! ended episode's summary stay in the buffers.
+//!
+//! With a [`LayoutSchedule`] ([`BatchEnv::with_layouts`]) every episode flies an ED layout of its
+//! own instead: episode k of environment i is episode 0 of environment 0 of the scenario with
+//! seed `schedule.seed(i, k, n)` (what `glo episode --seed S` flies), compiled when it starts.
 
 use std::sync::Arc;
 
@@ -13,10 +17,50 @@ use crate::action::Action;
 use crate::env::{Env, EpisodeSummary, Model};
 use crate::error::ModelError;
 
+/// Which scenario seed (ED layout) each episode of a batch flies.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LayoutSchedule {
+    /// A fresh layout every episode: episode k of environment i of n flies seed base + k n + i.
+    Fresh { base: u64 },
+    /// Cycling through given layouts: episode k of environment i of n flies
+    /// seeds[(k n + i) mod len].
+    Cycle(Vec<u64>),
+}
+
+impl LayoutSchedule {
+    /// The scenario seed of episode `episode` of environment `env` in a batch of `n`.
+    pub fn seed(&self, env: usize, episode: u64, n: usize) -> u64 {
+        let slot = episode.wrapping_mul(n as u64).wrapping_add(env as u64);
+        match self {
+            LayoutSchedule::Fresh { base } => base.wrapping_add(slot),
+            LayoutSchedule::Cycle(seeds) => seeds[(slot % seeds.len() as u64) as usize],
+        }
+    }
+
+    /// The environment that flies episode `episode` of environment `env` (of `n`): environment 0
+    /// of the base scenario with that episode's seed, at its episode 0.
+    fn env(&self, base: &Model, env: usize, episode: u64, n: usize) -> Result<Env, ModelError> {
+        let seed = self.seed(env, episode, n);
+        let mut sc = base.scenario.clone();
+        sc.seed = seed;
+        let model = Model::new(sc).map_err(|source| ModelError::Layout { seed, source })?;
+        Ok(Env::new(Arc::new(model), 0))
+    }
+}
+
+/// The per-episode layouts of a batch: the schedule and the scenario they vary.
+#[derive(Debug, Clone)]
+struct Layouts {
+    schedule: LayoutSchedule,
+    base: Arc<Model>,
+    n: usize,
+}
+
 /// A batch of `n` environments of one scenario.
 #[derive(Debug, Clone)]
 pub struct BatchEnv {
     model: Arc<Model>,
+    layouts: Option<Layouts>,
     envs: Vec<Env>,
     actions: Vec<Action>,
     /// o_u[t], n x U x obs_dim.
@@ -77,10 +121,57 @@ impl BatchEnv {
             finals: vec![EpisodeSummary::default(); n],
             episodes_done: vec![0; n],
             pool: None,
+            layouts: None,
             model,
         };
         b.write_all();
         b
+    }
+
+    /// `n` environments whose every episode flies the layout `schedule` gives it (episode k of
+    /// environment i: the base scenario with seed `schedule.seed(i, k, n)`), each at its
+    /// episode 0. Refuses an empty cycle.
+    pub fn with_layouts(
+        model: Arc<Model>,
+        n: usize,
+        schedule: LayoutSchedule,
+    ) -> Result<BatchEnv, ModelError> {
+        if matches!(&schedule, LayoutSchedule::Cycle(s) if s.is_empty()) {
+            return Err(ModelError::Layouts(
+                "the cycle of layout seeds is empty".into(),
+            ));
+        }
+        let mut b = BatchEnv::new(Arc::clone(&model), n);
+        b.layouts = Some(Layouts {
+            schedule,
+            base: model,
+            n,
+        });
+        b.reset_to(0)?;
+        Ok(b)
+    }
+
+    /// The layout schedule (`None`: every episode on the scenario's own layout).
+    pub fn layout_schedule(&self) -> Option<&LayoutSchedule> {
+        self.layouts.as_ref().map(|l| &l.schedule)
+    }
+
+    /// Restarts every environment at its episode `episode` (with a layout schedule, the layout
+    /// of that episode; without one, the scenario's episode number `episode`), counting
+    /// `episode` episodes as done.
+    pub fn reset_to(&mut self, episode: u64) -> Result<(), ModelError> {
+        match &self.layouts {
+            Some(l) => {
+                for (i, e) in self.envs.iter_mut().enumerate() {
+                    *e = l.schedule.env(&l.base, i, episode, l.n)?;
+                }
+            }
+            None => self.envs.iter_mut().for_each(|e| e.reset_to(episode)),
+        }
+        self.episodes_done.iter_mut().for_each(|x| *x = episode);
+        self.done.iter_mut().for_each(|d| *d = false);
+        self.write_all();
+        Ok(())
     }
 
     pub fn model(&self) -> &Arc<Model> {
@@ -99,12 +190,9 @@ impl BatchEnv {
 
     /// Restarts every environment at episode 0.
     pub fn reset(&mut self) {
-        for e in &mut self.envs {
-            e.reset_to(0);
-        }
-        self.episodes_done.iter_mut().for_each(|x| *x = 0);
-        self.done.iter_mut().for_each(|d| *d = false);
-        self.write_all();
+        // Episode 0's layouts compiled when the batch was made, so this cannot fail.
+        self.reset_to(0)
+            .expect("episode 0's layouts were compiled at construction");
     }
 
     fn write_all(&mut self) {
@@ -219,12 +307,16 @@ impl BatchEnv {
         let mut ee_global = self.ee_global.iter_mut();
         let mut finals = self.finals.iter_mut();
         let mut episodes_done = self.episodes_done.iter_mut();
+        let layouts = self.layouts.as_ref();
         // Every buffer holds exactly one chunk per environment (sized in `new`).
         let mut slots: Vec<Slot<'_>> = self
             .envs
             .iter_mut()
-            .map(|env| Slot {
+            .enumerate()
+            .map(|(index, env)| Slot {
                 env,
+                index,
+                layouts,
                 actions: actions.next().expect("one chunk per environment"),
                 obs: obs.next().expect("one chunk per environment"),
                 state: state.next().expect("one chunk per environment"),
@@ -283,6 +375,8 @@ impl BatchEnv {
 /// One environment of a batch and its part of every buffer.
 struct Slot<'a> {
     env: &'a mut Env,
+    index: usize,
+    layouts: Option<&'a Layouts>,
     actions: &'a [Action],
     obs: &'a mut [f32],
     state: &'a mut [f32],
@@ -326,7 +420,14 @@ impl Slot<'_> {
         if m.done {
             *self.finals = self.env.summary();
             *self.episodes_done += 1;
-            self.env.reset();
+            match self.layouts {
+                Some(l) => {
+                    *self.env = l
+                        .schedule
+                        .env(&l.base, self.index, *self.episodes_done, l.n)?
+                }
+                None => self.env.reset(),
+            }
         }
         self.env.write_observations(self.obs);
         self.env.write_state(self.state);

@@ -94,4 +94,8 @@ pub enum ModelError {
     BadAssociation { ed: usize, uav: i64, n_uavs: usize },
     #[error("batch threads: {0}")]
     Threads(String),
+    #[error("training layouts: {0}")]
+    Layouts(String),
+    #[error("layout of scenario seed {seed}: {source}")]
+    Layout { seed: u64, source: ConfigError },
 }

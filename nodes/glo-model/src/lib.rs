@@ -27,7 +27,7 @@ pub mod rng;
 pub use nalgebra;
 
 pub use action::{Action, ActionSpace};
-pub use batch::BatchEnv;
+pub use batch::{BatchEnv, LayoutSchedule};
 pub use config::Scenario;
 pub use env::{
     Env, EpisodeMetric, EpisodeSummary, FlownStep, MetricValue, Model, StepMetrics, EPISODE_METRICS,

@@ -12,9 +12,13 @@ use glo_model::config::{sf_index, tp_index};
 use glo_model::lora::LinkMetrics;
 use glo_model::nalgebra::Vector2;
 use glo_model::{
-    energy, propulsion, Action, BatchEnv, Env, EpisodeSummary, MetricValue, Model, EPISODE_METRICS,
+    energy, propulsion, Action, BatchEnv, Env, EpisodeSummary, LayoutSchedule, MetricValue, Model,
+    EPISODE_METRICS,
 };
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArrayDyn,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -199,7 +203,49 @@ fn array<'py, T: numpy::Element + Copy>(
     Ok(PyArray1::from_slice(py, data).reshape(shape)?.into_any())
 }
 
+/// Copies `data` into a writable C-contiguous numpy array of the same number of elements.
+fn copy_into<T: numpy::Element + Copy>(
+    what: &str,
+    mut out: PyReadwriteArrayDyn<'_, T>,
+    data: &[T],
+) -> PyResult<()> {
+    let dst = out
+        .as_slice_mut()
+        .map_err(|e| value_error(format!("{what}: {e} (a C-contiguous array is needed)")))?;
+    if dst.len() != data.len() {
+        return Err(value_error(format!(
+            "{what} has {} elements, expected {}",
+            dst.len(),
+            data.len()
+        )));
+    }
+    dst.copy_from_slice(data);
+    Ok(())
+}
+
 impl PyBatchEnv {
+    /// Adds the last finished episode's figures of every environment to `info`.
+    fn finals_into<'py>(&self, py: Python<'py>, info: &Bound<'py, PyDict>) -> PyResult<()> {
+        let b = &self.inner;
+        let n = b.len();
+        for m in EPISODE_METRICS {
+            let key = final_key(m.name);
+            // A metric's kind is fixed by its definition: read it off an empty summary.
+            match (m.get)(&EpisodeSummary::default()) {
+                MetricValue::Real(_) => {
+                    let v: Vec<f64> = b.finals.iter().map(|s| real((m.get)(s))).collect();
+                    info.set_item(key, array(py, &v, &[n])?)?;
+                }
+                MetricValue::Count(_) => {
+                    let v: Vec<u64> = b.finals.iter().map(|s| count((m.get)(s))).collect();
+                    info.set_item(key, array(py, &v, &[n])?)?;
+                }
+            }
+        }
+        info.set_item(EPISODES_DONE, array(py, &b.episodes_done, &[n])?)?;
+        Ok(())
+    }
+
     fn obs_state<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let b = &self.inner;
         let m = b.model();
@@ -228,21 +274,7 @@ impl PyBatchEnv {
         info.set_item("p_prop_w", array(py, &b.p_prop_w, &nu)?)?;
         info.set_item("collision", array(py, &b.collision, &nu)?)?;
         info.set_item("d_cs_m", array(py, &b.d_cs_m, &nu)?)?;
-        for m in EPISODE_METRICS {
-            let key = final_key(m.name);
-            // A metric's kind is fixed by its definition: read it off an empty summary.
-            match (m.get)(&EpisodeSummary::default()) {
-                MetricValue::Real(_) => {
-                    let v: Vec<f64> = b.finals.iter().map(|s| real((m.get)(s))).collect();
-                    info.set_item(key, array(py, &v, &[n])?)?;
-                }
-                MetricValue::Count(_) => {
-                    let v: Vec<u64> = b.finals.iter().map(|s| count((m.get)(s))).collect();
-                    info.set_item(key, array(py, &v, &[n])?)?;
-                }
-            }
-        }
-        info.set_item(EPISODES_DONE, array(py, &b.episodes_done, &[n])?)?;
+        self.finals_into(py, &info)?;
         let out = (
             obs,
             state,
@@ -256,15 +288,48 @@ impl PyBatchEnv {
 
 #[pymethods]
 impl PyBatchEnv {
+    /// `num_envs` environments of `scenario`; with `layout_base` every episode flies a fresh
+    /// layout (episode k of env i: scenario seed layout_base + k n + i), with `layout_seeds` the
+    /// layouts cycle (seeds[(k n + i) mod len]).
     #[new]
-    #[pyo3(signature = (scenario, num_envs, threads=1))]
-    fn new(scenario: &PyScenario, num_envs: usize, threads: usize) -> PyResult<Self> {
+    #[pyo3(signature = (scenario, num_envs, threads=1, layout_base=None, layout_seeds=None))]
+    fn new(
+        scenario: &PyScenario,
+        num_envs: usize,
+        threads: usize,
+        layout_base: Option<u64>,
+        layout_seeds: Option<Vec<u64>>,
+    ) -> PyResult<Self> {
         if num_envs == 0 {
             return Err(value_error("num_envs must be at least 1"));
         }
-        let mut inner = BatchEnv::new(Arc::clone(&scenario.model), num_envs);
+        let model = Arc::clone(&scenario.model);
+        let mut inner = match (layout_base, layout_seeds) {
+            (Some(_), Some(_)) => {
+                return Err(value_error(
+                    "give layout_base (fresh layouts) or layout_seeds (a cycle), not both",
+                ))
+            }
+            (Some(base), None) => {
+                BatchEnv::with_layouts(model, num_envs, LayoutSchedule::Fresh { base })
+                    .map_err(value_error)?
+            }
+            (None, Some(seeds)) => {
+                BatchEnv::with_layouts(model, num_envs, LayoutSchedule::Cycle(seeds))
+                    .map_err(value_error)?
+            }
+            (None, None) => BatchEnv::new(model, num_envs),
+        };
         inner.set_threads(threads).map_err(value_error)?;
         Ok(PyBatchEnv { inner })
+    }
+
+    /// The scenario seed of episode `episode` of environment `env` (None without a layout
+    /// schedule: every episode on the scenario's own seed).
+    fn layout_seed(&self, env: usize, episode: u64) -> Option<u64> {
+        self.inner
+            .layout_schedule()
+            .map(|s| s.seed(env, episode, self.inner.len()))
     }
 
     /// The number of threads the environments are stepped on.
@@ -273,10 +338,74 @@ impl PyBatchEnv {
         self.inner.threads()
     }
 
-    /// Restarts every environment at episode 0; returns (obs [n, U, obs_dim], state [n, state_dim]).
-    fn reset<'py>(&mut self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        self.inner.reset();
+    /// Restarts every environment at episode `episode` (0: the first); returns
+    /// (obs [n, U, obs_dim], state [n, state_dim]).
+    #[pyo3(signature = (episode=0))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        episode: u64,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        py.detach(|| self.inner.reset_to(episode))
+            .map_err(value_error)?;
         self.obs_state(py)
+    }
+
+    /// Writes the current obs [n, U, obs_dim] and state [n, state_dim] (float32, C-contiguous)
+    /// into the given arrays.
+    fn observe_into(
+        &self,
+        obs: PyReadwriteArrayDyn<'_, f32>,
+        state: PyReadwriteArrayDyn<'_, f32>,
+    ) -> PyResult<()> {
+        let b = &self.inner;
+        copy_into("obs", obs, &b.obs)?;
+        copy_into("state", state, &b.state)
+    }
+
+    /// Steps with MultiDiscrete actions [n, U, 4] (int64, C-contiguous) and writes the step's
+    /// results into preallocated arrays: the next obs [n, U, obs_dim] and state [n, state_dim]
+    /// (float32; an ended episode's row is its environment's next episode), reward R_u [n, U]
+    /// (float32) and done [n] (bool). The GIL is released while stepping. Returns None, or, when
+    /// an episode ended, {"final_*": [n] for each episode metric, "episodes_done": [n]} (rows of
+    /// environments whose episode did not end hold their previous episode's figures).
+    fn step_into<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray1<'py, i64>,
+        obs: PyReadwriteArrayDyn<'py, f32>,
+        state: PyReadwriteArrayDyn<'py, f32>,
+        reward: PyReadwriteArrayDyn<'py, f32>,
+        done: PyReadwriteArrayDyn<'py, bool>,
+    ) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let a = actions.as_slice().map_err(value_error)?;
+        let b = &self.inner;
+        // Shapes first: nothing is stepped when an output cannot take the result.
+        for (what, got, want) in [
+            ("obs", obs.len(), b.obs.len()),
+            ("state", state.len(), b.state.len()),
+            ("reward", reward.len(), b.reward.len()),
+            ("done", done.len(), b.done.len()),
+        ] {
+            if got != want {
+                return Err(value_error(format!(
+                    "step_into: {what} has {got} elements, expected {want}"
+                )));
+            }
+        }
+        py.detach(|| self.inner.step_multi(a))
+            .map_err(value_error)?;
+        let b = &self.inner;
+        copy_into("obs", obs, &b.obs)?;
+        copy_into("state", state, &b.state)?;
+        copy_into("reward", reward, &b.reward)?;
+        copy_into("done", done, &b.done)?;
+        if !b.done.iter().any(|&d| d) {
+            return Ok(None);
+        }
+        let info = PyDict::new(py);
+        self.finals_into(py, &info)?;
+        Ok(Some(info))
     }
 
     /// Steps with MultiDiscrete actions given flat as n * U * 4 int64 indices.

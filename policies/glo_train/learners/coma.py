@@ -94,28 +94,27 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
         flat = to_flat(buf.act, envs.nvec)  # [T, E, U]
         # ---- critic: Q(s_t, a_t) per agent against n-step targets from the target critic
         with torch.no_grad():
-            tq = target(buf.state, buf.obs, buf.act).gather(-1, flat.unsqueeze(-1)).squeeze(-1)  # [T, E, U]
+            tq = target.q_of(target.features(buf.state, buf.obs, buf.act), flat)  # Q'(s_t, a_t) [T, E, U]
             next_q = torch.cat([tq[1:], torch.zeros_like(tq[:1])])
             y = nstep_returns(r.unsqueeze(-1).expand(-1, -1, U), buf.done, next_q, cfg.gamma, cfg.q_nstep)
-        q_all = critic(buf.state, buf.obs, buf.act)  # [T, E, U, A]
-        q_taken = q_all.gather(-1, flat.unsqueeze(-1)).squeeze(-1)
+        z = critic.features(buf.state, buf.obs, buf.act)  # [T, E, U, critic_hidden]
+        q_taken = critic.q_of(z, flat)
         value_loss = ((q_taken - y) ** 2).mean()
         opt_c.zero_grad()
         value_loss.backward()
         nn.utils.clip_grad_norm_(critic.parameters(), cfg.max_grad_norm)
+        # ---- actor: counterfactual advantage (the critic's Q before its step)
+        logits, _ = actors(buf.obs, torch.zeros(E, U, H))
+        logp, ent, per_head = evaluate_actions(logits, buf.act)
+        with torch.no_grad():
+            pi = joint_log_probs([l.detach() for l in logits]).exp()  # [T, E, U, A]
+            baseline = critic.expected_q(z.detach(), pi)
+            adv = q_taken.detach() - baseline
         opt_c.step()
         critic_steps += 1
         if critic_steps - last_target >= cfg.target_update_interval:
             target.load_state_dict(critic.state_dict())
             last_target = critic_steps
-        # ---- actor: counterfactual advantage (the critic's Q before its step)
-        logits, _ = actors(buf.obs, torch.zeros(E, U, H))
-        logp, ent, per_head = evaluate_actions(logits, buf.act)
-        with torch.no_grad():
-            q = q_all.detach()
-            pi = joint_log_probs([l.detach() for l in logits]).exp()  # [T, E, U, A]
-            baseline = (pi * q).sum(-1)
-            adv = q_taken.detach() - baseline
         pg = -(adv * logp).mean()
         ent_mean = ent.mean()
         opt_a.zero_grad()

@@ -56,8 +56,9 @@ class Config(BaseConfig):
     entropy_coef: float = hp(0.01, "entropy bonus coefficient (paper: 0.001)")
     entropy_anneal: bool = hp(True, "anneal the entropy coefficient linearly to 0, so that the greedy policy flown at the end matches the sampled one that learned")
     value_coef: float = hp(1.0, "value loss coefficient")
-    ppo_epochs: int = hp(5, "passes over each update's data")
-    num_minibatches: int = hp(4, "minibatches per epoch (of recurrent chunks)")
+    num_envs: int = hp(128, "environments per update, each flying one whole episode (before issue 24: 16)")
+    ppo_epochs: int = hp(1, "passes over each update's data (before issue 24: 5; results/bench/README.md says why 1)")
+    num_minibatches: int = hp(32, "minibatches per epoch, of recurrent chunks (before issue 24: 4; 32 keeps 1,600 env steps a minibatch)")
     chunk_len: int = hp(10, "recurrent data chunk length (MAPPO's data_chunk_length); must divide T")
     max_grad_norm: float = hp(10.0, "gradient norm clip")
     value_norm: bool = hp(True, "normalise value targets with running statistics (MAPPO's ValueNorm)")
@@ -125,13 +126,17 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
             nonlocal h
             logits, h_next = actors(o.unsqueeze(0), h)
             a, logp = sample([l.squeeze(0) for l in logits])
-            vr = values(cfg, critic, s, o)
-            v = vnorm.denormalize(vr) if cfg.value_norm else vr
-            extra = {"logp": logp, "vraw": vr, "val": v, "h": h}
+            extra = {"logp": logp, "h": h}
             h = h_next
             return a, extra
 
         final = run_episodes(envs, buf, update, act)
+        # The critic on every state of the rollout in one call (it does not change during the
+        # rollout, so this is what it would have said at each step).
+        with torch.inference_mode():
+            vr = values(cfg, critic, buf.state, buf.obs)
+            buf.vraw.copy_(vr)
+            buf.val.copy_(vnorm.denormalize(vr) if cfg.value_norm else vr)
         prog.env_steps += steps_per_update
         t_update = time.time()
         # ---- GAE (eqs. 30-31); the last step of an episode is terminal (the state carries t/T)

@@ -9,9 +9,12 @@ hyperparameter in ``Config`` with its help line. ``mixer = "vdn"`` is VDN (``glo
 - the mixer (QMIX's monotonic hypernetwork mixer or VDN's sum) on the team reward (eq. 29, the sum
   of the agents' R_u, standardised with running statistics), 1-step double-Q targets from a target
   network copied every ``target_update_episodes`` episodes, Adam, gradient clipping;
-- one gradient step on ``batch_size`` sampled episodes per episode collected (EPyMARL's episode
-  runner trains once per episode); here ``num_envs`` episodes are collected in parallel and
-  followed by ``num_envs`` gradient steps.
+- EPyMARL's parallel runner: ``num_envs`` episodes (its ``batch_size_run``) are collected in
+  parallel, then ``grad_steps`` gradient steps (EPyMARL: 1) are taken, each on ``batch_size``
+  sampled episodes, whose Q-values and targets are computed for the whole batch of sequences in
+  one call. Only the taken action's Q (online) and the double-Q action's Q (target) go through
+  the output layer's weights row by row; the online argmax over all 3,060 actions is computed
+  without a graph. (``grad_steps = num_envs`` is EPyMARL's episode runner, one step an episode.)
 
 Deviations from EPyMARL, and why: ``buffer_size`` 500 episodes (EPyMARL 5,000 episodes of up to
 100 steps; ours are T = 400 steps, so 500 episodes already hold 200,000 transitions, ~0.7 GB at
@@ -44,7 +47,8 @@ SUMMARY = "train QMIX (EPyMARL's qmix): flat-Q agents over 3,060 actions, monoto
 
 @dataclass
 class Config(BaseConfig):
-    num_envs: int = hp(8, "episodes collected in parallel per rollout; each is followed by one gradient step")
+    num_envs: int = hp(8, "episodes collected in parallel per rollout (EPyMARL's parallel runner batch_size_run: 8)")
+    grad_steps: int = hp(1, "gradient steps after each rollout of num_envs episodes (EPyMARL's parallel runner: 1; num_envs = its episode runner)")
     mixer: str = hp("qmix", "value mixer: qmix (monotonic hypernetwork) or vdn (sum)")
     lr: float = hp(5e-4, "learning rate (EPyMARL: 5e-4)")
     gamma: float = hp(0.99, "discount factor (EPyMARL: 0.99)")
@@ -112,6 +116,8 @@ def epsilon(cfg: Config, env_steps: int) -> float:
 def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=print, learner: str = "qmix") -> dict:
     """Trains QMIX (VDN with ``cfg.mixer = "vdn"``); writes out/progress.csv, out/progress.jsonl,
     out/checkpoint.pt."""
+    if cfg.grad_steps < 1:
+        raise ValueError(f"grad_steps ({cfg.grad_steps}): at least 1 gradient step per rollout")
     if cfg.mixer not in ("qmix", "vdn"):
         raise ValueError(f"mixer {cfg.mixer!r}: expected qmix or vdn")
     out, np_rng, envs, T = setup(cfg, out)
@@ -147,21 +153,21 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
         replay.add(buf.obs, buf.state, buf.flat, buf.rew.sum(-1), buf.done)
         t_update = time.time()
         losses, qs, gns = [], [], []
-        for _ in range(E):
-            episodes += 1
+        episodes += E
+        for _ in range(cfg.grad_steps):
             obs, state, a, r, d = replay.sample(cfg.batch_size, np_rng)
             if cfg.standardise_rewards:
                 rew_ms.update(r.reshape(-1, 1))
                 r = (r - rew_ms.mean) / rew_ms.var.sqrt()
-            q_all = agent.all_agents(obs)  # [B, T, U, A]
-            q_taken = q_all.gather(-1, a.unsqueeze(-1)).squeeze(-1)  # [B, T, U]
+            z = agent.features_all(obs)  # [B, T, U, hidden]
+            q_taken = agent.q_of(z, a)  # Q_u(o_u, a_u) [B, T, U]
             with torch.no_grad():
-                tq_all = target_agent.all_agents(obs)
+                zt = target_agent.features_all(obs)
                 if cfg.double_q:
-                    a_next = q_all.detach().argmax(-1, keepdim=True)
-                    tq = tq_all.gather(-1, a_next).squeeze(-1)
+                    a_next = agent.greedy_of(z.detach())  # the online network's choice
+                    tq = target_agent.q_of(zt, a_next)
                 else:
-                    tq = tq_all.max(-1).values
+                    tq = target_agent.head(zt).max(-1).values
                 tq_tot = target_mixer(tq, state)  # Q'_tot(s_t) [B, T]
                 next_tot = torch.cat([tq_tot[:, 1:], torch.zeros_like(tq_tot[:, :1])], 1)
                 y = r + cfg.gamma * (1.0 - d) * next_tot
@@ -173,10 +179,10 @@ def train(cfg: Config, out: str | os.PathLike, resume: str | None = None, log=pr
             opt.step()
             losses.append(float(loss.detach()))
             qs.append(float(q_tot.detach().mean()))
-            if episodes - last_target >= cfg.target_update_episodes:
-                target_agent.load_state_dict(agent.state_dict())
-                target_mixer.load_state_dict(mixer.state_dict())
-                last_target = episodes
+        if episodes - last_target >= cfg.target_update_episodes:
+            target_agent.load_state_dict(agent.state_dict())
+            target_mixer.load_state_dict(mixer.state_dict())
+            last_target = episodes
         row = prog.row(update, final, buf.rew)
         row.update({
             "td_loss": float(np.mean(losses)),
