@@ -6,8 +6,8 @@ beat the curve of the defaults before issue 24, at every evaluation point?
 Reads DIR/before_sSEED/progress.csv and DIR/after_sSEED/progress.csv (each written by
 ``glo-train mappo --steps 2e6 --seed SEED --eval-every 200000``, the "before" runs with the code of
 the commit before issue 24), takes the greedy evaluations (eval_* columns, 5 held-out layouts
-1001-1005) at each evaluation point, and writes DIR/curves.csv, DIR/curves.png (mean and 95 %
-band over seeds of EE, EDs served and UAVs home against env steps) and DIR/curves.md: per point
+1001-1005) at each evaluation point, and writes DIR/AFTER_curves.csv, DIR/AFTER_curves.png (mean and 95 %
+band over seeds of EE, EDs served and UAVs home against env steps) and DIR/AFTER_curves.md: per point
 and figure, both means with their 95 % half-widths, and whether "after" overlaps or beats
 "before" (its interval reaches the other's, or its mean is higher)."""
 
@@ -52,14 +52,17 @@ def by_grid(runs: list[dict[int, dict]], grid: list[int]) -> dict[int, list[dict
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dir", default="results/bench/curves", help="the curve runs' directory (default results/bench/curves)")
+    ap.add_argument("--after", default="after", help="prefix of the runs compared with before_s* (default after: AFTER_sSEED); the outputs are named AFTER_curves.*")
     a = ap.parse_args(argv)
     d = Path(a.dir)
-    sides = {side: [points(p) for p in sorted(d.glob(f"{side}_s*")) if (p / "progress.csv").exists()] for side in ("before", "after")}
+    prefix = a.after
+    sides = {side: [points(p) for p in sorted(d.glob(f"{side}_s*")) if (p / "progress.csv").exists()] for side in ("before", prefix)}
     if not all(sides.values()):
         print(f"need before_s* and after_s* runs in {d}", file=sys.stderr)
         return 2
     grid = list(range(200_000, 2_000_001, 200_000))
-    grids = {s: by_grid(runs, grid) for s, runs in sides.items()}
+    grids = {s if s == "before" else "after": by_grid(runs, grid) for s, runs in sides.items()}
+    sides = {"before": sides["before"], "after": sides[prefix]}
     rows, verdicts = [], []
     for g in grid:
         for k, label in FIGS:
@@ -68,7 +71,7 @@ def main(argv=None) -> int:
             verdicts.append(ok)
             rows.append({"env_steps": g, "figure": k, "before_mean": mb, "before_ci95": hb, "after_mean": ma, "after_ci95": ha,
                          "seeds_before": len(grids["before"][g]), "seeds_after": len(grids["after"][g]), "overlaps_or_beats": ok})
-    with open(d / "curves.csv", "w", newline="") as f:
+    with open(d / f"{prefix}_curves.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
@@ -88,17 +91,17 @@ def main(argv=None) -> int:
         ax.set_title(label)
         ax.grid(alpha=0.3)
     axes[0].legend()
-    fig.suptitle("glo-train mappo: defaults before issue 24 vs after (greedy eval, 5 held-out layouts, mean and 95 % band)")
+    fig.suptitle(f"glo-train mappo: defaults before issue 24 vs {prefix} (greedy eval, 5 held-out layouts, mean and 95 % band)")
     fig.tight_layout()
-    fig.savefig(d / "curves.png", dpi=110)
-    md = ["Command: `python scripts/curve_check.py --dir " + str(a.dir) + "`", "",
+    fig.savefig(d / f"{prefix}_curves.png", dpi=110)
+    md = [f"Command: `python scripts/curve_check.py --dir {a.dir} --after {prefix}`", "",
           "| env steps | figure | before | after | overlaps or beats |", "|---|---|---|---|---|"]
     for r in rows:
         md.append(f"| {r['env_steps']:,} | {r['figure'][5:]} | {r['before_mean']:.3f} ± {r['before_ci95']:.3f} | "
                   f"{r['after_mean']:.3f} ± {r['after_ci95']:.3f} | {'yes' if r['overlaps_or_beats'] else 'NO'} |")
     md += ["", f"Holds at every point: {'yes' if all(verdicts) else 'no'} ({sum(verdicts)} of {len(verdicts)})"]
-    (d / "curves.md").write_text("\n".join(md) + "\n")
-    print(d / "curves.md")
+    (d / f"{prefix}_curves.md").write_text("\n".join(md) + "\n")
+    print(d / f"{prefix}_curves.md")
     return 0 if all(verdicts) else 1
 
 

@@ -37,7 +37,7 @@ class BaseConfig:
     eval_every: int = hp(100_000, "environment steps between greedy evaluations")
     eval_seeds: list[int] = hp([1001, 1002, 1003, 1004, 1005], "held-out scenario seeds of the greedy evaluations")
     checkpoint_every: int = hp(20, "updates between checkpoints")
-    threads: int = hp(1, "torch threads: on 2 cores one thread is fastest for these small nets")
+    threads: int = hp(1, "torch threads, and threads of the batched Rust step (results/bench: 2 on an idle 2-core machine; 1 a run when runs share the cores)")
     progress: bool = hp(True, "show a progress bar")
 
 

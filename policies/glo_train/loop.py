@@ -25,7 +25,7 @@ def setup(cfg, out) -> tuple[Path, np.random.Generator, Episodes, int]:
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     np_rng = np.random.default_rng(cfg.seed)
-    envs = Episodes(cfg)
+    envs = Episodes(cfg, threads=cfg.threads)  # torch and the Rust step take turns on the same threads
     T = cfg.rollout or envs.steps
     if T != envs.steps:
         raise ValueError(f"rollout ({cfg.rollout}) must be 0 or the episode length T = {envs.steps}: rollouts are whole episodes")

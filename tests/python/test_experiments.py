@@ -134,3 +134,32 @@ def test_every_figure_regenerates_at_the_smoke_budget(tmp_path):
     summary = (tmp_path / "summary.md").read_text()
     for learner in ("mappo", "ippo", "maa2c", "coma", "vdn", "qmix", "heuristic", "random"):
         assert f"| {learner} |" in summary, learner
+
+
+def _bench(d: Path, eds: int, rows: list[dict]) -> None:
+    d.mkdir(parents=True)
+    (d / "bench.json").write_text(json.dumps({"meta": {"uavs": 2, "eds": eds}, "rows": rows}))
+
+
+def test_the_plan_costs_runs_from_measured_speeds(tmp_path):
+    """--plan's model (experiments/cost.py): training at the learner's measured steps/s,
+    interpolated linearly in V per step, plus start-up and one fly per held-out layout."""
+    from glo_train.experiments import cost
+
+    _bench(tmp_path / "v50", 50, [{"learner": "mappo", "threads": 1, "total_steps_per_s": 10_000},
+                                  {"learner": "mappo", "threads": 2, "total_steps_per_s": 99_999},
+                                  {"learner": "ceiling", "threads": 1, "total_steps_per_s": 1}])
+    _bench(tmp_path / "v400", 400, [{"learner": "mappo", "threads": 1, "total_steps_per_s": 2_500}])
+    _bench(tmp_path / "before", 50, [{"learner": "mappo", "threads": 1, "total_steps_per_s": 1}])
+    speeds = cost.load_speeds(cost.bench_dirs(f"{tmp_path / 'v50'},{tmp_path / 'v400'}"))
+    assert sorted(speeds["mappo"]) == [(2, 50, 10_000.0), (2, 400, 2_500.0)]
+    assert cost.load_speeds([tmp_path / "before"]) == {"mappo": [(2, 50, 1.0)]}
+    # 1e-4 s a step at V = 50, 4e-4 at V = 400: 2.5e-4 at V = 225 (linear), 7e-4 at V = 750.
+    assert cost.seconds_per_step(speeds["mappo"], 2, 225) == pytest.approx(2.5e-4)
+    assert cost.seconds_per_step(speeds["mappo"], 2, 750) == pytest.approx(7e-4)
+    assert cost.seconds_per_step(speeds["mappo"], 3, 50) is None
+    seeds = tuple(range(2001, 2021))
+    run = RunSpec("mappo", {"uavs": 2, "eds": 225, "total_steps": 2_000_000}, seeds)
+    assert cost.run_seconds(run, speeds) == pytest.approx(cost.START_S + 2e6 * 2.5e-4 + 20 * cost.FLY_S)
+    assert cost.run_seconds(RunSpec("heuristic", {"eds": 50}, seeds), speeds) == pytest.approx(20 * cost.FLY_S)
+    assert cost.run_seconds(RunSpec("qmix", {"eds": 50}, seeds), speeds) is None

@@ -28,9 +28,7 @@ TINY = [
 
 
 def tiny_config(**kw):
-    # 16 episodes of 20 steps are 32 chunks of 10: the default 32 minibatches would be one chunk
-    # each, so the tiny runs take 4 (8 chunks a minibatch), at the default single epoch.
-    base = dict(eds=10, sets=TINY, preset="paper", total_steps=8000, num_envs=16, num_minibatches=4, layouts=2, rollout=20, eval_every=10**9,
+    base = dict(eds=10, sets=TINY, preset="paper", total_steps=8000, num_envs=16, layouts=2, rollout=20, eval_every=10**9,
                 eval_seeds=[1001, 1002], progress=False, checkpoint_every=10**6)
     base.update(kw)
     return Config(**base)

@@ -1164,3 +1164,86 @@ fn batch_on_threads_equals_one_thread() {
     let mut b = BatchEnv::new(Arc::clone(&m), n);
     assert!(b.set_threads(0).is_err());
 }
+
+proptest! {
+    #![proptest_config(config(24))]
+
+    /// A batch with a layout schedule equals, episode by episode, environment 0 of the scenario
+    /// with that episode's seed (what `glo episode --seed S` flies), bit for bit, across the
+    /// automatic resets: fresh layouts (base + k n + i) and cycles (seeds[(k n + i) mod len]),
+    /// on one thread or two.
+    #[test]
+    fn layout_batch_equals_single_layouts(
+        n_u in 1usize..4,
+        n_v in 0usize..40,
+        steps in 3usize..8,
+        n in 1usize..5,
+        base in 0u64..1_000_000_000,
+        cycle in proptest::collection::vec(0u64..1_000_000, 0..4),
+        threads in 1usize..3,
+        actions_seed in any::<u64>(),
+    ) {
+        let sc = Scenario::default()
+            .with_overrides(&[
+                format!("uav.count={n_u}"),
+                format!("ed.count={n_v}"),
+                format!("time.steps={steps}"),
+                format!("time.t_total_s={}", steps as f64 * 2.0),
+            ])
+            .unwrap();
+        let m = Arc::new(Model::new(sc.clone()).unwrap());
+        let schedule = if cycle.is_empty() {
+            glo_model::LayoutSchedule::Fresh { base }
+        } else {
+            glo_model::LayoutSchedule::Cycle(cycle.clone())
+        };
+        let mut b = BatchEnv::with_layouts(Arc::clone(&m), n, schedule.clone()).unwrap();
+        b.set_threads(threads).unwrap();
+        let (od, sd) = (m.obs.dim(), m.state.dim());
+        let mut obs = vec![0f32; n_u * od];
+        let mut state = vec![0f32; sd];
+        let mut r = rng(actions_seed);
+        for k in 0..3u64 {
+            let mut singles: Vec<Env> = (0..n)
+                .map(|i| {
+                    let seed = match &schedule {
+                        glo_model::LayoutSchedule::Fresh { base } => base + k * n as u64 + i as u64,
+                        glo_model::LayoutSchedule::Cycle(c) => c[((k * n as u64 + i as u64) % c.len() as u64) as usize],
+                    };
+                    prop_assert_eq!(schedule.seed(i, k, n), seed);
+                    let mut s = sc.clone();
+                    s.seed = seed;
+                    Ok(Env::new(Arc::new(Model::new(s).unwrap()), 0))
+                })
+                .collect::<Result<_, TestCaseError>>()?;
+            for t in 0..steps {
+                for (i, e) in singles.iter_mut().enumerate() {
+                    e.write_observations(&mut obs);
+                    e.write_state(&mut state);
+                    prop_assert_eq!(bits32(&b.obs[i * n_u * od..(i + 1) * n_u * od]), bits32(&obs), "round {} step {} env {} obs", k, t, i);
+                    prop_assert_eq!(bits32(&b.state[i * sd..(i + 1) * sd]), bits32(&state), "round {} step {} env {} state", k, t, i);
+                }
+                let actions = random_actions(&mut r, m.actions.nvec, n * n_u);
+                b.step(&actions).unwrap();
+                for (i, e) in singles.iter_mut().enumerate() {
+                    let s = e.step(&actions[i * n_u..(i + 1) * n_u]).unwrap().clone();
+                    let f32s: Vec<f32> = s.reward.iter().map(|&x| x as f32).collect();
+                    prop_assert_eq!(bits32(&b.reward[i * n_u..(i + 1) * n_u]), bits32(&f32s));
+                    prop_assert_eq!(b.done[i], s.done);
+                    prop_assert_eq!(b.done[i], t + 1 == steps);
+                    if s.done {
+                        prop_assert_eq!(format!("{:?}", b.finals[i]), format!("{:?}", e.summary()));
+                        prop_assert_eq!(b.episodes_done[i], k + 1);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn an_empty_layout_cycle_is_refused_by_name() {
+    let m = Arc::new(Model::new(Scenario::default()).unwrap());
+    let e = BatchEnv::with_layouts(m, 2, glo_model::LayoutSchedule::Cycle(vec![])).unwrap_err();
+    assert!(e.to_string().contains("cycle of layout seeds is empty"), "{e}");
+}

@@ -36,7 +36,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--retry-failed", action="store_true", help="run again the runs whose result is a failure (e.g. after a fix)")
     ap.add_argument("--draw-only", action="store_true",
                     help="run nothing: draw the figures from the runs finished so far (the others are counted as not run yet)")
-    ap.add_argument("--plan", action="store_true", help="print how many runs each figure needs and how many are finished, run nothing")
+    ap.add_argument("--plan", action="store_true",
+                    help="print how many runs each figure needs, how many are finished and the CPU-hours left (from glo-train bench's measured speeds, experiments/cost.py), run nothing")
+    ap.add_argument("--bench", help="comma-separated glo-train bench result directories the --plan estimate uses (default: results/bench/*/ but before_*)")
     a = ap.parse_args(argv)
     b = budget(a.budget, a.seeds)
     root = Path(a.out) if a.out else REPO / "results" / a.budget
@@ -44,10 +46,33 @@ def main(argv: list[str] | None = None) -> int:
     layouts = {f: FIGURES[f](b, top3=a.top3.split(",")) for f in names}
     specs = [s for f in names for s in all_specs(layouts[f])]
     if a.plan:
+        from .cost import bench_dirs, load_speeds, run_seconds
+
+        speeds = load_speeds(bench_dirs(a.bench))
+        seen: dict[str, float | None] = {}
+        total_left = total_all = 0.0
+        unknown: set[str] = set()
         for f in names:
-            ss = {s.name() for s in all_specs(layouts[f])}
-            done = sum((root / "runs" / n / "result.json").exists() for n in ss)
-            print(f"{f}: {len(ss)} runs, {done} finished")
+            ss = {s.name(): s for s in all_specs(layouts[f])}
+            done = {n for n in ss if (root / "runs" / n / "result.json").exists()}
+            left = all_ = 0.0
+            for n, s in ss.items():
+                sec = run_seconds(s, speeds)
+                if sec is None:
+                    unknown.add(s.learner)
+                    continue
+                all_ += sec
+                if n not in done:
+                    left += sec
+                if n not in seen:
+                    seen[n] = sec
+                    total_all += sec
+                    total_left += 0.0 if n in done else sec
+            print(f"{f}: {len(ss)} runs, {len(done)} finished, {left / 3600:.1f} CPU-hours left of {all_ / 3600:.1f}")
+        print(f"all: {len(seen)} distinct runs, {total_left / 3600:.1f} CPU-hours left of {total_all / 3600:.1f} "
+              f"(one CPU a run; speeds from glo-train bench, experiments/cost.py)")
+        if unknown:
+            print(f"not estimated (never benched at their U): {', '.join(sorted(unknown))}")
         return 0
     # SIGTERM stops the sweep like Ctrl-C: Ray is shut down and its workers stopped; the finished
     # runs stay finished.
