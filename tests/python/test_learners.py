@@ -206,3 +206,25 @@ def test_every_learner_trains_exports_and_flies_as_it_was_evaluated(name, tmp_pa
         got, want = json.loads(m.stdout), card["evaluation"]["per_seed"][str(seed)]
         for k in ("ee_mbit_per_j", "ee_global_mbit_per_j", "reward_sum", "associated_mean", "arrived"):
             assert np.isclose(got[k], want[k], rtol=1e-6, atol=1e-9), (name, k, got[k], want[k])
+
+
+def test_bench_times_each_learner_and_the_ceiling(tmp_path):
+    """`glo-train bench` on a short scenario: one row per learner plus the ceiling, and each
+    learner's total speed is the harmonic combination of its rollout and update speeds
+    (1/total = 1/rollout + 1/update: the same env steps over both phases)."""
+    from glo_train.cli import main
+
+    sets = ["--set", "time.steps=40", "--set", "time.t_total_s=20.0"]
+    assert main(["bench", "--learner", "mappo,qmix", "--eds", "20", *sets, "--updates", "2", "--no-progress", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "bench.json").read_text())
+    rows = {r["learner"]: r for r in data["rows"]}
+    assert list(rows) == ["ceiling", "mappo", "qmix"] and data["meta"]["eds"] == 20
+    assert rows["ceiling"]["total_steps_per_s"] > 0 and rows["ceiling"]["num_envs"] == 128
+    for name in ("mappo", "qmix"):
+        r = rows[name]
+        assert r["updates"] == 2 and r["env_steps"] == 2 * r["num_envs"] * 40
+        want = 1.0 / (1.0 / r["rollout_steps_per_s"] + 1.0 / r["update_steps_per_s"])
+        assert abs(r["total_steps_per_s"] - want) <= 0.01 * want + 1, (name, r)
+    assert (tmp_path / "bench.md").read_text().count("\n| ") == 4  # header row + 3 rows
+    with pytest.raises(SystemExit):
+        main(["bench", "--learner", "nosuch", "--out", str(tmp_path)])
