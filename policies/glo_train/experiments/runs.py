@@ -177,7 +177,8 @@ def run_all(specs: list[RunSpec], root: Path, address: str | None, jobs: int, lo
     if address:
         ray.init(address=address, log_to_driver=False, runtime_env={"env_vars": {"PYTHONPATH": str(REPO / "policies")}})
     else:
-        ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
+        # address="local": a Ray of its own, even where another cluster on this machine is running
+        ray.init(address="local", num_cpus=jobs, include_dashboard=False, log_to_driver=False)
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(_execute_task)
         pending = {task.remote(s, str(root)): s for s in todo}
