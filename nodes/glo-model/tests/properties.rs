@@ -1245,5 +1245,8 @@ proptest! {
 fn an_empty_layout_cycle_is_refused_by_name() {
     let m = Arc::new(Model::new(Scenario::default()).unwrap());
     let e = BatchEnv::with_layouts(m, 2, glo_model::LayoutSchedule::Cycle(vec![])).unwrap_err();
-    assert!(e.to_string().contains("cycle of layout seeds is empty"), "{e}");
+    assert!(
+        e.to_string().contains("cycle of layout seeds is empty"),
+        "{e}"
+    );
 }
