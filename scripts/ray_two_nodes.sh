@@ -23,7 +23,8 @@ export PYTHONPATH="$PWD/policies${PYTHONPATH:+:$PYTHONPATH}"
 # demo's own (Python's secrets module, in a file beside OUT, mode 600), shared by both nodes and
 # the sweep's driver through RAY_AUTH_TOKEN_PATH.
 mkdir -p "$(dirname "$OUT")"
-export RAY_AUTH_MODE=token RAY_AUTH_TOKEN_PATH="$PWD/$OUT.auth_token"
+case "$OUT" in /*) TOKEN="$OUT.auth_token" ;; *) TOKEN="$PWD/$OUT.auth_token" ;; esac
+export RAY_AUTH_MODE=token RAY_AUTH_TOKEN_PATH="$TOKEN"
 if [ ! -s "$RAY_AUTH_TOKEN_PATH" ]; then
   (umask 077; .venv/bin/python -c "import secrets; print(secrets.token_hex(32))" > "$RAY_AUTH_TOKEN_PATH")
 fi
