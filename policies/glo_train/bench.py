@@ -57,7 +57,11 @@ def learner_speed(name: str, cfg_kw: dict, warmup: int, updates: int, threads: i
     E = probe.num_envs
     if hasattr(probe, "batch_size"):
         warmup = max(warmup, math.ceil(probe.batch_size / E))
-    T = 400 if not any(s.startswith("time.steps=") for s in probe.sets) else int(next(s for s in probe.sets if s.startswith("time.steps=")).split("=")[1])
+    import glo_env
+
+    from .envs import scenario_sets
+
+    T = glo_env.make_scenario(sets=scenario_sets(probe)).steps  # the episode length of the run's scenario
     n = warmup + updates
     cfg = mod.Config(**{**cfg_kw, "total_steps": E * T * n, "eval_every": 10**12, "eval_seeds": [1001],
                         "checkpoint_every": 10**9, "progress": False, "threads": threads})
@@ -127,7 +131,8 @@ def main(args) -> int:
         r["epymarl_steps_per_s"] = ep["epymarl_steps_per_s"] if ep else None
         rows.append(r)
         tqdm.write(json.dumps(r))
-    meta = {"command": "glo-train bench " + " ".join(args.argv), "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+    machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+    meta = {"command": "glo-train bench " + " ".join(args.argv), "machine": machine,
             "date": time.strftime("%Y-%m-%d"), "uavs": args.uavs, "eds": args.eds, "preset": args.preset, "sets": list(args.sets)}
     for p in write(Path(args.out), rows, meta):
         print(p)
@@ -143,9 +148,12 @@ def add_parser(sub) -> None:
     b.add_argument("--eds", type=int, default=50, help="V (default 50)")
     b.add_argument("--preset", default="mission", help="scenario preset (default mission)")
     b.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE", help="extra scenario keys (repeatable)")
-    b.add_argument("--warmup", type=int, default=1, help="updates trained before timing starts (default 1; QMIX/VDN: until the replay holds a batch)")
+    b.add_argument("--warmup", type=int, default=1,
+                   help="updates trained before timing starts (default 1; QMIX/VDN: until the replay holds a batch)")
     b.add_argument("--updates", type=int, default=3, help="updates timed per learner (default 3)")
-    b.add_argument("--threads", type=int, default=1, help="torch threads of the learners and threads of the ceiling's Rust step (default 1)")
-    b.add_argument("--epymarl-steps", type=int, default=20_000, help="env steps of the EPyMARL run, when EPYMARL_DIR is set (default 20000)")
+    b.add_argument("--threads", type=int, default=1,
+                   help="torch threads of the learners and threads of the ceiling's Rust step (default 1)")
+    b.add_argument("--epymarl-steps", type=int, default=20_000,
+                   help="env steps of the EPyMARL run, when EPYMARL_DIR is set (default 20000)")
     b.add_argument("--out", default="results/bench", help="results directory (default results/bench)")
     b.add_argument("--progress", action=__import__("argparse").BooleanOptionalAction, default=True, help="show a progress bar")
