@@ -34,8 +34,6 @@ class Episodes:
 
     def __init__(self, cfg, threads: int = 1):
         self.cfg, self.sets = cfg, scenario_sets(cfg)
-        if any(s.split("=", 1)[0].strip() == "seed" for s in self.sets):
-            raise ValueError("sets: seed= is not a training key (the training layouts are chosen by --seed and --layouts)")
         c = cfg
         sched = ({"layout_seeds": [c.seed + k for k in range(c.layouts)]} if c.layouts > 0
                  else {"layout_base": LAYOUT_SEED_BASE * c.seed})

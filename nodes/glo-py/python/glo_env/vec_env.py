@@ -60,7 +60,8 @@ class VecEnv:
         seeds = None if layout_seeds is None else [int(x) for x in layout_seeds]
         if seeds is not None and not seeds:
             raise ValueError("layout_seeds: give at least one scenario seed")
-        if (layout_base is not None or seeds is not None) and "seed=" in " ".join(overrides.get("sets") or []):
+        sets = overrides.get("sets") or []
+        if (layout_base is not None or seeds is not None) and any(k.split("=", 1)[0].strip() == "seed" for k in sets):
             raise ValueError("sets: a seed= override would be replaced by the layout seeds; give layout_base or layout_seeds only")
         self._core = _core.BatchEnv(self.scenario, int(num_envs), int(threads),
                                     None if layout_base is None else int(layout_base), seeds)
