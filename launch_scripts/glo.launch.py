@@ -4,7 +4,8 @@
 
 It starts the processes listed in ``nodes/glo-cli/suite.toml`` (the list ``glo mission`` has built
 in, read here when the launch file runs): ``sim_node``, ``association_node`` and one
-``gateway_node`` per UAV, all reading one suite config file that this launch file writes from its
+``gateway_node`` per UAV (respawned as suite.toml says: gateways after 1 s), all reading one
+suite config file that this launch file writes from its
 arguments. Topics are namespaced under ``namespace`` (``/uavN/pose``, ``/gains``, ...), the DDS
 domain is ``ROS_DOMAIN_ID`` (or the ``domain_id`` argument) and ``/clock`` carries sim time, so
 other nodes can run with ``use_sim_time:=true``.
@@ -85,8 +86,21 @@ def suite_config(values):
     return "\n".join(lines) + "\n"
 
 
+def respawn_options(node):
+    """ExecuteProcess's respawn keyword arguments for one node of suite.toml (ROS 2 launch's own
+    ``respawn``, ``respawn_delay``, ``respawn_max_retries``; empty for a node that does not
+    respawn, whose exit then ends the launch as ``glo mission`` ends the suite)."""
+    if not node.get("respawn", False):
+        return {}
+    out = {"respawn": True, "respawn_delay": float(node.get("respawn_delay", 0.0))}
+    if node.get("respawn_max_retries", -1) != -1:
+        out["respawn_max_retries"] = int(node["respawn_max_retries"])
+    return out
+
+
 def processes(values, config_path, uavs):
-    """The (name, command) of every process of suite.toml, as ``glo mission`` plans them."""
+    """The (name, command, respawn options) of every process of suite.toml, as ``glo mission``
+    plans them."""
     with open(SUITE, "rb") as f:
         spec = tomllib.load(f)
     out = []
@@ -102,7 +116,8 @@ def processes(values, config_path, uavs):
                 if values[flag]:
                     args += [f"--{flag}", str(int(values[flag]))]
             # A node's prefix (as ros2 launch's): the command it runs under, e.g. ip netns exec.
-            out.append((sub(node["name"]), [sub(a) for a in node.get("prefix", [])] + [exe] + args))
+            out.append((sub(node["name"]), [sub(a) for a in node.get("prefix", [])] + [exe] + args,
+                        respawn_options(node)))
     return out
 
 
@@ -113,8 +128,8 @@ def _launch(context):
     with open(config_path, "w") as f:
         f.write(suite_config(values))
     return [
-        ExecuteProcess(cmd=cmd, name=name, output="screen")
-        for name, cmd in processes(values, config_path, int(values["uavs"]))
+        ExecuteProcess(cmd=cmd, name=name, output="screen", **respawn)
+        for name, cmd, respawn in processes(values, config_path, int(values["uavs"]))
     ]
 
 

@@ -10,6 +10,13 @@ if [ ! -x .venv/bin/python ]; then
   echo "== creating .venv"
   "$PY" -m venv .venv
 fi
+# nftables makes the lossy links of tests/cli_multihost.rs and scripts/bench_links.py (the kernel
+# here has no netem); installed from Debian when run as root, else that test says it skipped.
+if [ "$(id -u)" = 0 ] && ! command -v nft >/dev/null && command -v apt-get >/dev/null; then
+  echo "== installing nftables (apt)"
+  DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends nftables >/dev/null \
+    || echo "could not install nftables: the lossy-link test will skip"
+fi
 echo "== installing pinned Python dependencies"
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
 echo "== building glo_env (PyO3) into .venv"

@@ -7,12 +7,13 @@ growing memory and wrong summaries. Too long for CI; run by hand, results under 
         for the same seed (every summary field to 1e-9 relative), with no node left running
         after it; the peak RSS of every node of every mission is sampled.
 
-    python3 scripts/soak.py realtime [--minutes 30] [--restart-every-s 60] [--domain 91]
-        One `--realtime` mission of MINUTES (dt = 0.5 s) with the nodes started by hand;
+    python3 scripts/soak.py realtime [--minutes 30] [--dt 0.5] [--restart-every-s 60] [--domain 91]
+        One `--realtime` mission of MINUTES (steps of DT seconds) with the nodes started by hand;
         gateway 1 is killed (SIGKILL) and started again every RESTART_EVERY_S seconds (killed
         half-way, restarted at the end of each period). The RSS of the sim, the association node
-        and gateway 0 is sampled every 10 s; at the end the summary must list every loss and
-        rejoin and the mission must have flown all its steps.
+        and gateway 0 is sampled every 10 s, and its growth after the first 10 minutes (warm-up)
+        fitted as a line (KiB per hour); at the end the summary must list every loss and rejoin
+        and the mission must have flown all its steps.
 
 Both write a CSV of their samples and a JSON summary to results/soak/ and print the summary.
 Processes are stopped by PID (SIGINT, then SIGKILL), never by name.
@@ -122,8 +123,8 @@ def lockstep(args):
                 episode = json.loads(subprocess.run(
                     [str(BIN / "glo"), "episode", "--json", "--policy", "heuristic", "--seed", str(seed)],
                     cwd=ROOT, env=env, check=True, capture_output=True, text=True).stdout)
-                clean = mission["dropped"] == {} and mission["gateways"]["events"] == []
-                for k in ("mission", "dropped", "gateways"):
+                clean = mission["dropped"] == {} and mission["gateways"]["events"] == [] and mission["respawns"] == []
+                for k in ("mission", "dropped", "gateways", "respawns"):
                     mission.pop(k)
                 ok = clean and same(mission, episode)
             if not ok:
@@ -156,9 +157,9 @@ def lockstep(args):
 
 def realtime(args):
     OUT.mkdir(parents=True, exist_ok=True)
-    steps = int(args.minutes * 60 / 0.5)
+    steps = int(round(args.minutes * 60 / args.dt))
     common = ["--domain-id", str(args.domain), "--loopback", "--mission-id", "50a4",
-              "--set", f"time.steps={steps}", "--set", f"time.t_total_s={steps * 0.5}"]
+              "--set", f"time.steps={steps}", "--set", f"time.t_total_s={steps * args.dt}"]
     env = dict(os.environ, RUST_LOG="warn")
     env.pop("ROS_DOMAIN_ID", None)
     logs = Path(tempfile.mkdtemp(prefix="glo-soak-"))
@@ -211,7 +212,7 @@ def realtime(args):
     out = (logs / "sim.out").read_text()
     result = json.loads(out) if rc == 0 and out.strip() else None
     events = result["gateways"]["events"] if result else []
-    with open(OUT / "realtime.csv", "w", newline="") as f:
+    with open(OUT / f"{args.name}.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
         w.writeheader()
         w.writerows(rows)
@@ -225,9 +226,20 @@ def realtime(args):
         v = [r[f"rss_kib_{n}"] for r in rs if r[f"rss_kib_{n}"] != ""]
         return round(sum(v) / len(v)) if v else None
 
+    def slope_kib_per_h(n, warm_s=600):
+        pts = [(r["t_s"], r[f"rss_kib_{n}"]) for r in rows if r["t_s"] >= warm_s and r[f"rss_kib_{n}"] != ""]
+        if len(pts) < 3:
+            return None
+        mt = sum(t for t, _ in pts) / len(pts)
+        mv = sum(v for _, v in pts) / len(pts)
+        num = sum((t - mt) * (v - mv) for t, v in pts)
+        den = sum((t - mt) ** 2 for t, _ in pts)
+        return round(num / den * 3600, 1)
+
     summary = {
-        "command": f"python3 scripts/soak.py realtime --minutes {args.minutes} "
-                   f"--restart-every-s {args.restart_every_s} --domain {args.domain}",
+        "command": f"python3 scripts/soak.py realtime --minutes {args.minutes} --dt {args.dt} "
+                   f"--restart-every-s {args.restart_every_s} --domain {args.domain} --name {args.name}",
+        "dt_s": args.dt,
         "sim_rc": rc, "steps": result["steps"] if result else None, "steps_expected": steps,
         "kills": kills, "restarts": restarts, "lost_events": lost, "rejoined_events": back,
         "up_steps": result["gateways"]["up_steps"] if result else None,
@@ -235,9 +247,10 @@ def realtime(args):
         "leaked_processes": leaked,
         "rss_kib_first_tenth_after_1_min": {n: mean(settled[:tenth], n) for n in ("sim", "association", "gateway_0")},
         "rss_kib_last_tenth": {n: mean(settled[-tenth:], n) for n in ("sim", "association", "gateway_0")},
+        "rss_growth_kib_per_h_after_10_min": {n: slope_kib_per_h(n) for n in ("sim", "association", "gateway_0")},
         "logs": str(logs),
     }
-    (OUT / "realtime.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (OUT / f"{args.name}.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
     ok = rc == 0 and result and result["steps"] == steps and lost == kills and not leaked
     return 0 if ok else 1
@@ -253,7 +266,9 @@ def main():
     b.add_argument("--minutes", type=float, default=30, help="mission length in minutes (default 30)")
     b.add_argument("--restart-every-s", type=float, default=60,
                    help="kill gateway 1 half-way through each period and restart it at its end (default 60)")
+    b.add_argument("--dt", type=float, default=0.5, help="step length in seconds (default 0.5, the paper's)")
     b.add_argument("--domain", type=int, default=91, help="DDS domain id (default 91)")
+    b.add_argument("--name", default="realtime", help="results/soak/NAME.csv and NAME.json (default realtime)")
     args = ap.parse_args()
     if not (BIN / "glo").is_file():
         sys.exit("build first: cargo build --release --workspace")

@@ -10,6 +10,9 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
+mod common;
+use common::{gateway_events, lost_then_rejoined};
+
 fn node(name: &str) -> Command {
     let p = Path::new(env!("CARGO_BIN_EXE_glo")).with_file_name(name);
     assert!(p.is_file(), "{} is not built", p.display());
@@ -155,21 +158,6 @@ fn flown(domain: u16, scenario: &[&str], sim: &[&str], loss: Option<(u64, Option
     summary
 }
 
-fn events(summary: &Value) -> Vec<(u64, u64, String)> {
-    summary["gateways"]["events"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| {
-            (
-                e["step"].as_u64().unwrap(),
-                e["uav"].as_u64().unwrap(),
-                e["event"].as_str().unwrap().to_string(),
-            )
-        })
-        .collect()
-}
-
 fn numbers(s: &Value) -> String {
     format!(
         "EE {:.3} Mbit/J, {:.2} EDs served, gateway steps {}",
@@ -195,7 +183,7 @@ fn in_lock_step_a_lost_gateways_eds_are_re_associated_and_a_restarted_gateway_re
         clean["gateways"]["up_steps"],
         serde_json::json!([steps, steps])
     );
-    let ev = events(&lost_only);
+    let ev = gateway_events(&lost_only);
     assert_eq!(ev.len(), 1, "{ev:?}");
     let (lost, uav, what) = ev[0].clone();
     assert_eq!((uav, what.as_str()), (1, "lost"));
@@ -214,16 +202,9 @@ fn in_lock_step_a_lost_gateways_eds_are_re_associated_and_a_restarted_gateway_re
     assert!(a_lost < a_clean, "{a_lost} vs {a_clean}");
     assert_eq!(lost_only["steps"], steps);
     assert_eq!(lost_only["collisions"], 0);
-    // Started again 2 s later, it catches up with the mission's history, answers a current
+    // Started again 2 s later, it gets the newest steps of the history, answers a current
     // step and flies again from the next one.
-    let ev = events(&rejoined);
-    assert_eq!(ev.len(), 2, "{ev:?}");
-    let ((lost2, u0, e0), (back, u1, e1)) = (ev[0].clone(), ev[1].clone());
-    assert_eq!(
-        (u0, e0.as_str(), u1, e1.as_str()),
-        (1, "lost", 1, "rejoined")
-    );
-    assert!(0 < lost2 && lost2 < back && back < steps, "{ev:?}");
+    let (lost2, back) = lost_then_rejoined(&rejoined, 1);
     assert_eq!(
         rejoined["gateways"]["up_steps"],
         serde_json::json!([steps, steps - (back - lost2)])
@@ -240,17 +221,11 @@ fn in_lock_step_a_lost_gateways_eds_are_re_associated_and_a_restarted_gateway_re
 #[test]
 fn in_real_time_a_restarted_gateway_rejoins() {
     let lossy = flown(72, REALTIME, &["--realtime"], Some((8000, Some(8000))));
-    let ev = events(&lossy);
-    assert_eq!(ev.len(), 2, "{ev:?}");
-    let ((lost, u0, e0), (back, u1, e1)) = (ev[0].clone(), ev[1].clone());
-    assert_eq!(
-        (u0, e0.as_str(), u1, e1.as_str()),
-        (1, "lost", 1, "rejoined")
-    );
+    let (lost, back) = lost_then_rejoined(&lossy, 1);
     // Killed about 8 s (40 steps) in, started again 8 s later: back after its start-up.
     assert!(
         (25..60).contains(&lost) && lost + 30 < back && back < 150,
-        "{ev:?}"
+        "lost at {lost}, back at {back}"
     );
     // Gateway 0 flew every step; gateway 1 the steps before its loss and after its rejoin (the
     // exact count of each step is the sim core's unit test; in real time the step a loss falls
@@ -258,7 +233,10 @@ fn in_real_time_a_restarted_gateway_rejoins() {
     let up = &lossy["gateways"]["up_steps"];
     assert_eq!(up[0], 150);
     let up1 = up[1].as_u64().unwrap();
-    assert!(up1 >= lost && up1 <= 150 - (back - lost), "{up1}: {ev:?}");
+    assert!(
+        up1 >= lost && up1 <= 150 - (back - lost),
+        "{up1}: lost at {lost}, back at {back}"
+    );
     println!(
         "real time: up_steps {up1}, 150 - (back - lost) = {}",
         150 - (back - lost)

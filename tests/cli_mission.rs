@@ -86,9 +86,11 @@ fn clean(mission: &Value) -> Value {
     let up = g["up_steps"].as_array().unwrap();
     assert_eq!(up.len() as u64, mission["uavs"].as_u64().unwrap());
     assert!(up.iter().all(|s| s.as_u64() == Some(steps)), "{g}");
+    // No process had to be respawned.
+    assert_eq!(mission["respawns"], serde_json::json!([]), "respawns");
     let mut m = mission.clone();
     let o = m.as_object_mut().unwrap();
-    for k in ["mission", "dropped", "gateways"] {
+    for k in ["mission", "dropped", "gateways", "respawns"] {
         o.remove(k);
     }
     m

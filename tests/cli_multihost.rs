@@ -9,7 +9,11 @@
 //! CAP_SYS_ADMIN) and `ip` (iproute2); where they are missing it says so and passes without
 //! flying, unless `GLO_REQUIRE_NETNS=1` makes that a failure.
 //!
-//! Each test uses its own DDS domain (64, 65) and its own address block.
+//! The lossy test also drops 5 % of the outgoing UDP datagrams on every link with nftables
+//! (the kernel here has no netem); without `nft` it says so and passes without flying, unless
+//! `GLO_REQUIRE_NETNS=1`.
+//!
+//! Each test uses its own DDS domain (64, 65, 66) and its own address block.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -103,6 +107,31 @@ impl Hosts {
         Ok(h)
     }
 
+    /// Drops `pct` % of the UDP datagrams every host sends, at random (nftables `numgen`).
+    fn drop_udp(&self, pct: u32) -> Result<(), String> {
+        for ns in &self.namespaces {
+            for rule in [
+                "add table inet glo".to_string(),
+                "add chain inet glo out { type filter hook output priority 0 ; }".to_string(),
+                format!(
+                    "add rule inet glo out udp dport 1-65535 numgen random mod 100 < {pct} drop"
+                ),
+            ] {
+                let out = Command::new("ip")
+                    .args(["netns", "exec", ns, "nft", &rule])
+                    .output()
+                    .map_err(|e| format!("nft: {e}"))?;
+                if !out.status.success() {
+                    return Err(format!(
+                        "nft {rule}: {}",
+                        String::from_utf8_lossy(&out.stderr).trim()
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// The namespace of host `i`: `{tag}h0` for the sim and association, `{tag}g{N}` for
     /// gateway N (host N + 1).
     fn host(&self, i: usize) -> String {
@@ -155,6 +184,19 @@ fn hosts_or_skip(n: usize, block: u8) -> Option<Hosts> {
         }
         Err(why) => panic!("GLO_REQUIRE_NETNS=1 but no network namespaces: {why}"),
     }
+}
+
+/// `glo episode --json` of the missions here (heuristic, seed 7) with `extra`.
+fn episode(extra: &[&str]) -> serde_json::Value {
+    json_of(
+        glo()
+            .current_dir(root())
+            .args(["episode", "--json", "--policy", "heuristic", "--seed", "7"])
+            .args(extra)
+            .output()
+            .unwrap(),
+        "glo episode",
+    )
 }
 
 /// `glo mission` over the hosts, discovery by unicast peers only (`peers`, or none).
@@ -210,15 +252,7 @@ fn a_mission_with_every_gateway_on_its_own_host_equals_the_episode() {
         String::from_utf8_lossy(&out.stderr)
     );
     let mission = json_of(out, "glo mission");
-    let episode = json_of(
-        glo()
-            .current_dir(root())
-            .args(["episode", "--json", "--policy", "heuristic", "--seed", "7"])
-            .output()
-            .unwrap(),
-        "glo episode",
-    );
-    assert_equals_episode(&mission, &episode);
+    assert_equals_episode(&mission, &episode(&[]));
     // Every gateway was up for the whole mission.
     let steps = mission["steps"].as_u64().unwrap();
     for g in mission["gateways"]["up_steps"]
@@ -252,4 +286,32 @@ fn without_static_peers_the_hosts_do_not_find_each_other() {
         !err.contains("/association,"),
         "the association node answered on its own host:\n{err}"
     );
+}
+
+#[test]
+fn a_lock_step_mission_over_links_that_drop_5_percent_equals_the_episode() {
+    let Some(hosts) = hosts_or_skip(2, 66) else {
+        return;
+    };
+    match hosts.drop_udp(5) {
+        Ok(()) => {}
+        Err(why) if std::env::var("GLO_REQUIRE_NETNS").as_deref() != Ok("1") => {
+            eprintln!("SKIPPED: no nftables here ({why}); set GLO_REQUIRE_NETNS=1 to fail instead");
+            return;
+        }
+        Err(why) => panic!("GLO_REQUIRE_NETNS=1 but nftables failed: {why}"),
+    }
+    let dir = tempfile::tempdir().unwrap();
+    // 100 steps keep it short; every lost datagram is repaired (reliable step topics).
+    let short = ["--set", "time.steps=100", "--set", "time.t_total_s=50"];
+    let out = mission_on(&hosts, dir.path(), "66", Some(&hosts.peers()), &short);
+    assert!(
+        out.status.success(),
+        "the mission failed over lossy links:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mission = json_of(out, "glo mission");
+    assert_equals_episode(&mission, &episode(&short));
+    assert_eq!(mission["gateways"]["events"], serde_json::json!([]));
+    assert_eq!(mission["respawns"], serde_json::json!([]));
 }

@@ -203,7 +203,7 @@ fn flies_through_episode_and_gateways(kind: &str, domains: [u16; 2]) {
         );
         // The mission's isolation and liveness fields are checked by tests/cli_mission.rs.
         let mut mission = mission;
-        for k in ["mission", "dropped", "gateways"] {
+        for k in ["mission", "dropped", "gateways", "respawns"] {
             mission.as_object_mut().unwrap().remove(k);
         }
         assert_same(

@@ -1,7 +1,9 @@
 //! Supervision of `glo mission`: no process of the suite outlives glo, whether glo is asked to
 //! stop (SIGTERM, SIGINT: it stops every node and fails naming the signal) or is killed
-//! outright (SIGKILL: the kernel's parent-death signal stops the nodes), and a node that dies
-//! mid-mission stops the rest.
+//! outright (SIGKILL: the kernel's parent-death signal stops the nodes); a dead sim stops the
+//! rest, and a gateway killed mid-mission is respawned by the built-in suite while the mission
+//! flies on and completes (exit 0) with the loss, the re-association and the rejoin in its
+//! summary.
 //!
 //! The node binaries must sit beside `glo` (`cargo test --workspace --all-targets` builds them).
 //! Each test uses its own DDS domain. Every process a test starts or learns of is killed by pid
@@ -10,6 +12,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+mod common;
+use common::lost_then_rejoined;
 
 /// Pids to kill (SIGKILL, by pid) when a test ends, passed or failed.
 struct Reaper(Vec<u32>);
@@ -43,29 +48,34 @@ fn alive(pid: u32) -> bool {
     }
 }
 
-/// A realtime mission of 2 UAVs long enough to be interrupted (20 s), logs in `run_dir`.
-fn start_mission(domain: u16, run_dir: &Path, extra: &[&str]) -> Child {
+/// `glo mission` of 2 UAVs and 20 EDs (heuristic) on `domain` with `args`, logs in `run_dir`,
+/// stdout and stderr piped.
+fn spawn_mission(domain: u16, run_dir: &Path, args: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_glo"))
         .env("RUST_BACKTRACE", "0")
         .env_remove("ROS_DOMAIN_ID")
-        .args([
-            "mission",
-            "--policy",
-            "heuristic",
-            "--realtime",
-            "--eds",
-            "20",
-        ])
-        .args(["--set", "time.t_total_s=20", "--set", "time.steps=40"])
+        .args(["mission", "--policy", "heuristic", "--eds", "20"])
         .args(["--domain-id", &domain.to_string()])
         .arg("--log-dir")
         .arg(run_dir)
-        .args(extra)
+        .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("glo starts")
+}
+
+/// A realtime mission long enough to be interrupted (20 s), logs in `run_dir`.
+fn start_mission(domain: u16, run_dir: &Path, extra: &[&str]) -> Child {
+    let realtime = [
+        "--realtime",
+        "--set",
+        "time.t_total_s=20",
+        "--set",
+        "time.steps=40",
+    ];
+    spawn_mission(domain, run_dir, &[&realtime[..], extra].concat())
 }
 
 /// The `NAME PID` lines of `run_dir/pids` once `n` processes are listed (at most 30 s).
@@ -286,4 +296,137 @@ fn a_sim_whose_stdout_is_closed_fails_without_a_panic() {
         stderr.contains("writing the mission summary to stdout"),
         "{stderr}"
     );
+}
+
+/// `glo mission --json` of 2 UAVs and 20 EDs (heuristic) with `flags`, logs in `run_dir`;
+/// gateway_1 is killed (SIGKILL, by pid) `kill_after` after the 4 nodes are listed. Returns
+/// the summary, gateway_1's pids (the killed one first) and glo's stderr.
+fn fly_and_kill_gateway_1(
+    domain: u16,
+    run_dir: &Path,
+    flags: &[&str],
+    kill_after: Duration,
+) -> (serde_json::Value, Vec<u32>, String) {
+    let mut glo = spawn_mission(domain, run_dir, &[&["--json"][..], flags].concat());
+    let mut reaper = Reaper(vec![glo.id()]);
+    let pids = wait_for_pids(run_dir, 4, &mut glo);
+    reaper.0.extend(pids.iter().map(|(_, p)| *p));
+    std::thread::sleep(kill_after);
+    assert!(
+        glo.try_wait().unwrap().is_none(),
+        "the mission ended before the kill"
+    );
+    let victim = pids
+        .iter()
+        .find(|(n, _)| n == "gateway_1")
+        .expect("gateway_1")
+        .1;
+    signal(victim, "KILL");
+    let until = Instant::now() + Duration::from_secs(240);
+    while glo.try_wait().unwrap().is_none() {
+        assert!(
+            Instant::now() < until,
+            "glo did not end the mission within 240 s"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let out = glo.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    // Every process the run listed, the respawned gateway too, is gone with glo.
+    let all = wait_for_pids(run_dir, 5, &mut Command::new("true").spawn().unwrap());
+    reaper.0.extend(all.iter().map(|(_, p)| *p));
+    assert_all_gone(&all, Duration::from_secs(10));
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)));
+    let gw1 = all
+        .iter()
+        .filter(|(n, _)| n == "gateway_1")
+        .map(|(_, p)| *p)
+        .collect();
+    (summary, gw1, stderr)
+}
+
+/// Checks the respawn of a summary: gateway_1 killed by SIGKILL, started again once, at least
+/// the built-in suite's 1 s later, as the second gateway_1 pid of the run.
+fn assert_respawned_once(summary: &serde_json::Value, gw1: &[u32]) {
+    let r = summary["respawns"].as_array().expect("respawns");
+    assert_eq!(r.len(), 1, "{r:?}");
+    assert_eq!(r[0]["process"], "gateway_1");
+    assert!(r[0]["exit"].as_str().unwrap().contains("SIGKILL"), "{r:?}");
+    let (died, again) = (
+        r[0]["exited_at_s"].as_f64().unwrap(),
+        r[0]["restarted_at_s"].as_f64().expect("started again"),
+    );
+    assert!(again - died >= 1.0, "{r:?}");
+    assert_eq!(gw1.len(), 2, "{gw1:?}");
+    assert_eq!(r[0]["pid"].as_u64(), Some(u64::from(gw1[1])));
+}
+
+#[test]
+fn a_gateway_killed_in_lock_step_is_respawned_and_the_mission_completes() {
+    let dir = run_dir("respawn-lockstep");
+    let steps = 30_000u64;
+    let scenario = ["--set", "time.steps=30000", "--set", "time.t_total_s=15000"];
+    let (summary, gw1, stderr) =
+        fly_and_kill_gateway_1(215, &dir, &scenario, Duration::from_secs(4));
+    assert_eq!(summary["steps"], steps, "{stderr}");
+    assert_respawned_once(&summary, &gw1);
+    // The sim saw the loss and the rejoin, and counted gateway 1 down in between.
+    let (lost, back) = lost_then_rejoined(&summary, 1);
+    assert_eq!(
+        summary["gateways"]["up_steps"],
+        serde_json::json!([steps, steps - (back - lost)])
+    );
+    // Meanwhile its EDs were re-associated: against the same mission without a loss (`glo
+    // episode`, which a clean mission equals), UAV 0 served more EDs on average and UAV 1
+    // fewer.
+    let out = Command::new(env!("CARGO_BIN_EXE_glo"))
+        .args(["episode", "--policy", "heuristic", "--eds", "20", "--json"])
+        .args(scenario)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let clean: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let per = |s: &serde_json::Value, u: usize| s["associated_mean_per_uav"][u].as_f64().unwrap();
+    assert!(per(&summary, 0) > per(&clean, 0), "{summary} vs {clean}");
+    assert!(per(&summary, 1) < per(&clean, 1), "{summary} vs {clean}");
+    println!(
+        "lock step, {steps} steps: gateway 1 lost at step {lost}, back at {back}; EDs served per \
+         UAV {:.3}, {:.3} (without the loss {:.3}, {:.3}); respawn {}",
+        per(&summary, 0),
+        per(&summary, 1),
+        per(&clean, 0),
+        per(&clean, 1),
+        summary["respawns"]
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_gateway_killed_in_real_time_is_respawned_and_the_mission_completes() {
+    let dir = run_dir("respawn-realtime");
+    let scenario = [
+        "--realtime",
+        "--set",
+        "time.steps=40",
+        "--set",
+        "time.t_total_s=20",
+    ];
+    let (summary, gw1, stderr) =
+        fly_and_kill_gateway_1(216, &dir, &scenario, Duration::from_secs(5));
+    assert_eq!(summary["steps"], 40, "{stderr}");
+    assert_respawned_once(&summary, &gw1);
+    // Killed about 5 s (10 steps of 0.5 s) into the mission, back after the 1 s delay and its
+    // start-up, before the end.
+    let (lost, back) = lost_then_rejoined(&summary, 1);
+    let up = &summary["gateways"]["up_steps"];
+    assert_eq!(up[0], 40);
+    let up1 = up[1].as_u64().unwrap();
+    assert!(
+        up1 >= lost && up1 <= 40 - (back - lost),
+        "{up1}: lost at {lost}, back at {back}"
+    );
+    println!("real time, 40 steps of 0.5 s: gateway 1 lost at step {lost}, back at {back}, up {up1} steps");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -175,6 +175,7 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
     key = int(summary.pop("mission"), 16)
     assert summary.pop("dropped") == {}
     assert summary.pop("gateways")["events"] == []
+    assert summary.pop("respawns") == []
     assert summary.keys() == mission["episode"].keys()
     for k, v in mission["episode"].items():
         if isinstance(v, str):
@@ -206,9 +207,12 @@ def test_recorded_mission_reads_with_rosbags_and_equals_the_trace(mission):
                 assert (q.reliability, q.durability, q.depth) == (
                     QosReliability.BEST_EFFORT, QosDurability.VOLATILE, 5)
             else:
+                # Step QoS: the history is bounded (64 steps; 8 for the U x V gains and the
+                # association), not the whole mission of T + 1 = 401.
+                depth = 8 if name in ("/gains", "/association") else 64
                 assert (q.history, q.reliability, q.durability, q.depth) == (
                     QosHistory.KEEP_LAST, QosReliability.RELIABLE,
-                    QosDurability.TRANSIENT_LOCAL, T + 1), name
+                    QosDurability.TRANSIENT_LOCAL, depth), name
     meta = (bag / "metadata.yaml").read_text()
     assert "version: 8\n" in meta and "storage_identifier: mcap" in meta
 

@@ -63,6 +63,14 @@ def test_the_launch_file_declares_its_arguments_and_one_gateway_per_uav():
     names = [p.kwargs["name"] for p in procs]
     assert names == ["sim", "association", "gateway_0", "gateway_1", "gateway_2"]
     cmds = [p.kwargs["cmd"] for p in procs]
+    # Respawn as suite.toml says, in ROS 2 launch's own keywords: the gateways after 1 s, the sim
+    # and the association node never.
+    respawn = [{k: p.kwargs[k] for k in ("respawn", "respawn_delay", "respawn_max_retries") if k in p.kwargs} for p in procs]
+    assert respawn == [{}, {}] + [{"respawn": True, "respawn_delay": 1.0}] * 3
+    mod = load_launch_file()
+    assert mod.respawn_options({"respawn": True, "respawn_delay": 2, "respawn_max_retries": 3}) == {
+        "respawn": True, "respawn_delay": 2.0, "respawn_max_retries": 3}
+    assert mod.respawn_options({"respawn": False}) == {}
     assert [os.path.basename(c[0]) for c in cmds] == ["sim_node", "association_node"] + ["gateway_node"] * 3
     for k, c in enumerate(cmds[2:]):
         assert c[c.index("--uav") + 1] == str(k)

@@ -535,7 +535,7 @@ mod tests {
         let step = OfferedQos::from_profile(&qos::step(400));
         assert_eq!(
             (step.history, step.depth, step.reliability, step.durability),
-            (1, 401, 1, 1)
+            (1, 64, 1, 1)
         );
         assert_eq!(step.deadline, INFINITE);
         let clock = OfferedQos::from_profile(&qos::clock());
@@ -550,7 +550,7 @@ mod tests {
         );
         // Version 8: rmw integers; version 9: names. Both parse back to the same profile.
         let v8 = qos_to_yaml(std::slice::from_ref(&step), 8);
-        assert!(v8.starts_with("- history: 1\n  depth: 401\n  reliability: 1\n  durability: 1\n"));
+        assert!(v8.starts_with("- history: 1\n  depth: 64\n  reliability: 1\n  durability: 1\n"));
         assert!(
             v8.contains("deadline:\n    sec: 9223372036\n    nsec: 854775807\n"),
             "{v8}"

@@ -2,9 +2,9 @@
 //! the scenario's U) with the table's types and QoS, like `ros2 bag record -a`, and writes each
 //! sample to a bag as it arrives.
 //!
-//! The step topics' writers keep the whole mission (reliable, transient local, keep last
-//! T + 1; `glo_ros::qos`), and so does the recorder's reader, so a recorder that matches late
-//! still gets every step from t = 0. `/clock` is best effort and volatile (rclcpp's clock QoS):
+//! The step topics' writers are reliable and transient local with a bounded history
+//! (`glo_ros::qos`): a recorder matched from the start (`glo mission --record`) gets every step,
+//! one that matches late the newest 64 steps of a step topic (8 of a bulk one). `/clock` is best effort and volatile (rclcpp's clock QoS):
 //! the recorder gets the clock samples published after it matched the sim's writer.
 //!
 //! Each sample is taken as its Rust type by ros2-client and written back to CDR through the

@@ -49,12 +49,14 @@ pub struct MissionArgs {
     #[arg(long, value_name = "S", default_value_t = 30.0)]
     step_timeout_s: f64,
     /// Lock step: seconds to wait for step 0's answers while the nodes start (loading the
-    /// policy, building a large scenario: about 55 s for gateways at U = 20, V = 5000).
-    #[arg(long, value_name = "S", default_value_t = 300.0)]
-    start_timeout_s: f64,
-    /// Seconds the whole mission may take before the suite is stopped.
-    #[arg(long, value_name = "S", default_value_t = 900.0)]
-    timeout_s: f64,
+    /// policy, building a large scenario: about 55 s for gateways at U = 20, V = 5000);
+    /// default 300 plus 3 ms per UAV-ED pair (600 s at (20, 5000), 1,800 s at (50, 10,000)).
+    #[arg(long, value_name = "S")]
+    start_timeout_s: Option<f64>,
+    /// Seconds the whole mission may take before the suite is stopped; default the start
+    /// timeout plus 600 (900 s for small fleets).
+    #[arg(long, value_name = "S")]
+    timeout_s: Option<f64>,
     /// Keep the run directory (config, scenario, one log per node) here; by default a
     /// temporary one, removed after a successful mission.
     #[arg(long, value_name = "DIR")]
@@ -104,7 +106,10 @@ pub struct MissionArgs {
     /// replayed bag) and count them. Default: a fresh random id, printed at the start.
     #[arg(long, value_name = "HEX")]
     mission_id: Option<glo_ros::mission::MissionId>,
-    /// Suite description, read at run time (default: the built-in nodes/glo-cli/suite.toml).
+    /// Suite description, read at run time (default: the built-in nodes/glo-cli/suite.toml):
+    /// `[[node]]` tables with name, executable, args, per_uav, main, prefix and respawn,
+    /// respawn_delay (s), respawn_max_retries (-1: no limit), as ROS 2 launch's. The built-in
+    /// one respawns gateways after 1 s; a mission that completed with lost gateways exits 0.
     #[arg(long, value_name = "FILE.toml")]
     suite: Option<PathBuf>,
     /// Where sim_node, association_node and gateway_node are; each must be there. By default
@@ -138,7 +143,7 @@ fn supervise(
     config: &Path,
     processes: &[Process],
     timeout: Duration,
-) -> Result<String> {
+) -> Result<launch::RunOutput> {
     let mut sup = Supervisor::new(run_dir)?;
     if let Some(dir) = record {
         sup.start(&recorder(dir, config, run_dir)?)?;
@@ -163,6 +168,7 @@ fn recorder(dir: &Path, config: &Path, run_dir: &Path) -> Result<Process> {
             ready_within: Duration::from_secs(30),
             stop_within: Duration::from_secs(20),
         },
+        respawn: None,
     })
 }
 
@@ -191,7 +197,11 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         PolicyArg::Onnx(p) => glo_policy::ModelCard::read(&glo_policy::card_path(p))?.name,
         b => b.builtin_name().unwrap_or_default().to_string(),
     };
-    if !(args.step_timeout_s > 0.0 && args.timeout_s > 0.0 && args.start_timeout_s > 0.0) {
+    let start_timeout_s = args.start_timeout_s.unwrap_or_else(|| {
+        glo_ros::liveness::start_timeout(model.n_uavs(), model.n_eds()).as_secs_f64()
+    });
+    let timeout_s = args.timeout_s.unwrap_or(start_timeout_s + 600.0);
+    if !(args.step_timeout_s > 0.0 && timeout_s > 0.0 && start_timeout_s > 0.0) {
         bail!("--step-timeout-s, --start-timeout-s and --timeout-s must be > 0");
     }
     let (run_dir, temporary) = match &args.log_dir {
@@ -295,7 +305,7 @@ pub fn mission(args: MissionArgs) -> Result<()> {
             loopback: Some(!args.network),
             realtime: Some(args.realtime),
             step_timeout_s: Some(args.step_timeout_s),
-            start_timeout_s: Some(args.start_timeout_s),
+            start_timeout_s: Some(start_timeout_s),
             mission_id: Some(mission.to_string()),
             mavlink_vehicle: vehicle,
             mavlink_signing_key: signing_key,
@@ -350,8 +360,8 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         }
         e
     };
-    let timeout = Duration::from_secs_f64(args.timeout_s);
-    let main_stdout = supervise(
+    let timeout = Duration::from_secs_f64(timeout_s);
+    let run = supervise(
         &run_dir,
         args.record.as_deref(),
         &config_path,
@@ -359,6 +369,7 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         timeout,
     )
     .map_err(interrupted)?;
+    let main_stdout = run.stdout;
     let summary: EpisodeSummary = serde_json::from_str(&main_stdout)
         .with_context(|| format!("the sim node's summary does not parse: {main_stdout:?}"))?;
     let isolation: Isolation = serde_json::from_str(&main_stdout).with_context(|| {
@@ -382,6 +393,7 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         if let Some(v) = &isolation.vehicles {
             o.insert("vehicles".into(), v.clone());
         }
+        o.insert("respawns".into(), serde_json::to_value(&run.respawns)?);
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         crate::print_table(&policy_name, &model, 1, &summary);
@@ -396,6 +408,11 @@ pub fn mission(args: MissionArgs) -> Result<()> {
             "gateway losses and rejoins",
             isolation.gateway_line()
         );
+        println!(
+            "{:<34} {}",
+            "processes respawned",
+            respawn_line(&run.respawns)
+        );
         if let Some(v) = &isolation.vehicles {
             println!(
                 "{:<34} {} (lost steps {}, refused reports {}, outside the area {})",
@@ -408,6 +425,27 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `none`, or `NAME exited (STATUS) at S s, started again at S s, ...`.
+fn respawn_line(respawns: &[launch::Respawned]) -> String {
+    if respawns.is_empty() {
+        return "none".into();
+    }
+    respawns
+        .iter()
+        .map(|r| {
+            let again = match r.restarted_at_s {
+                Some(t) => format!("started again at {t:.1} s"),
+                None => "not started again".into(),
+            };
+            format!(
+                "{} exited ({}) at {:.1} s, {again}",
+                r.process, r.exit, r.exited_at_s
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 /// What the sim's summary says of the mission's isolation: its id and the samples it dropped.

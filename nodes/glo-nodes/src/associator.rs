@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::pin::Pin;
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Result};
 use futures::{Stream, StreamExt};
@@ -260,13 +260,13 @@ impl AssociationState {
     }
 }
 
-/// The error when the sim is among `changes` as lost: a node without its sim has nothing to do
+/// The error when the sim is among `changes` (after a silence of `lease`) as lost: a node without its sim has nothing to do
 /// (a sim that leaves in order ends its mission, and the node stays up until stopped).
-pub fn sim_lost(changes: Vec<Change>) -> Option<String> {
+pub fn sim_lost(changes: Vec<Change>, lease: Duration) -> Option<String> {
     changes.contains(&Change::Lost(Peer::Sim)).then(|| {
         format!(
             "the sim node is gone: no heartbeat for {:.1} s (it died, or the network to it did)",
-            liveness::LEASE.as_secs_f64()
+            lease.as_secs_f64()
         )
     })
 }
@@ -279,6 +279,7 @@ pub async fn run(
     mission: MissionId,
 ) -> Result<()> {
     let n = model.n_uavs();
+    let lease = liveness::lease(n, model.n_eds());
     let eds_sub = dds::subscription(node, &topics.eds())?;
     let gains_sub = dds::subscription(node, &topics.gains())?;
     let pose_subs = (0..n)
@@ -336,7 +337,7 @@ pub async fn run(
                     .await
                     .map_err(|e| anyhow!("publishing the heartbeat: {e:?}"))?;
                 seq += 1;
-                if let Some(lost) = sim_lost(peers.expire(Instant::now(), liveness::LEASE)) {
+                if let Some(lost) = sim_lost(peers.expire(Instant::now(), lease), lease) {
                     bail!("{lost}");
                 }
                 continue;

@@ -393,6 +393,7 @@ pub async fn run(
 ) -> Result<()> {
     let dt = model.scenario.dt();
     let h = model.scenario.uav.altitude_m;
+    let lease = liveness::lease(model.n_uavs(), model.n_eds());
     let pose_sub = dds::subscription(node, &topics.pose(uav))?;
     let neighbours_sub = dds::subscription(node, &topics.neighbours(uav))?;
     let status_sub = dds::subscription(node, &topics.status(uav))?;
@@ -473,7 +474,7 @@ pub async fn run(
                     .map_err(|e| anyhow!("publishing the heartbeat: {e:?}"))?;
                 seq += 1;
                 let now = std::time::Instant::now();
-                if let Some(lost) = crate::associator::sim_lost(peers.expire(now, liveness::LEASE)) {
+                if let Some(lost) = crate::associator::sim_lost(peers.expire(now, lease), lease) {
                     anyhow::bail!("gateway {uav}: {lost}");
                 }
                 None

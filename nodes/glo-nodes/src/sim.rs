@@ -418,7 +418,14 @@ impl SimCore {
             return self;
         }
         let (n, sc) = (self.model.n_uavs(), &self.model.scenario);
-        self.vehicles = Some(VehicleWatch::new(source, n, sc.uav.s_max_mps, sc.dt()));
+        self.vehicles = Some(VehicleWatch::new(
+            source,
+            n,
+            sc.uav.s_max_mps,
+            sc.dt(),
+            [sc.area.x_max_m, sc.area.y_max_m],
+            sc.uav.arrival_radius_m,
+        ));
         self.inputs = StepInputs::with_vehicles(n);
         self
     }
@@ -756,6 +763,18 @@ impl SimCore {
                     }
                 };
             }
+            (Input::Position(u, _), Some(p)) => {
+                // Over DDS a vehicle's positions come from one participant (`VehicleWatch`).
+                let u = *u;
+                if let Some(w) = &mut self.vehicles {
+                    w.admit(u, p)?;
+                }
+                let r = self.check_and_file(input, realtime);
+                if let (Ok(_), Some(w)) = (&r, &mut self.vehicles) {
+                    w.lock(u, p);
+                }
+                return r;
+            }
             (Input::Setpoint(..) | Input::Position(..), _) => {}
         }
         self.check_and_file(input, realtime)
@@ -1046,6 +1065,8 @@ fn accept(core: &mut SimCore, msg: Incoming, realtime: bool) -> bool {
 /// The sim's view of its peers: their heartbeats, and its own.
 struct Watch {
     peers: Peers,
+    /// How long a peer may be silent (`liveness::lease` of the scenario).
+    lease: std::time::Duration,
     heartbeat: Publisher<glo_msgs::glo_msgs::Heartbeat>,
     seq: u64,
     mission: MissionId,
@@ -1099,7 +1120,7 @@ impl Watch {
 
     /// Looks for peers silent for longer than the lease.
     fn expire(&mut self, core: &mut SimCore) -> Result<()> {
-        for c in self.peers.expire(Instant::now(), liveness::LEASE) {
+        for c in self.peers.expire(Instant::now(), self.lease) {
             self.apply(core, c)?;
         }
         Ok(())
@@ -1129,14 +1150,14 @@ impl Watch {
                     step = t,
                     "gateway {u} {event} (no heartbeat for {:.1} s, or a goodbye): the mission \
                      goes on without it, its EDs are re-associated at the next step",
-                    liveness::LEASE.as_secs_f64()
+                    self.lease.as_secs_f64()
                 );
                 core.gateway_down(u as usize, event);
             }
             Change::Lost(Peer::Association) | Change::Left(Peer::Association) => bail!(
                 "step {t}: the association node is gone (no heartbeat for {:.1} s, or it \
                  stopped): no mission without association",
-                liveness::LEASE.as_secs_f64()
+                self.lease.as_secs_f64()
             ),
             Change::Joined(p) => tracing::debug!(peer = %p, "heard"),
             Change::Lost(Peer::Sim) | Change::Left(Peer::Sim) => {}
@@ -1183,6 +1204,7 @@ pub async fn run(
     let hb_sub = dds::subscription(node, &topics.heartbeat())?;
     let mut watch = Watch {
         peers: Peers::default(),
+        lease: liveness::lease(n, v),
         heartbeat: dds::publisher(node, &topics.heartbeat())?,
         seq: 0,
         mission: opts.mission,

@@ -11,10 +11,14 @@
 //! -z_ned) (`mavlink_link::ned_to_enu`).
 //!
 //! Every report is checked before the channel sees it ([`VehicleWatch`]): a position or a
-//! velocity that is not finite, and a jump of more than 10 S_max dt from the last good
-//! position, are refused and counted; a vehicle with no good report for [`POSITION_LEASE`] is
-//! lost (the step's metrics say so, and the sim keeps its last good position) until it reports
-//! again.
+//! velocity that is not finite, a first position outside the area grown by the arrival radius,
+//! and a jump of more than 10 S_max dt from the last good position, are refused and counted; a
+//! vehicle with no good report for [`POSITION_LEASE`] is lost (the step's metrics say so, and
+//! the sim keeps its last good position) until it reports again. Over DDS (`ros-pose`,
+//! `px4-dds`) a vehicle's reports are taken from one participant only: the one whose report
+//! was the vehicle's first good one (as a MAVLink `udpin` link locks to its first peer); any
+//! other participant's are refused and counted. A lost vehicle is unlocked, so that a
+//! restarted driver (a new participant) is heard again.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -25,6 +29,8 @@ use anyhow::Result;
 use mavlink::dialects::common::MavMessage;
 use serde::Serialize;
 use tokio::sync::mpsc::UnboundedSender;
+
+use glo_ros::mission::Participant;
 
 use crate::mavlink_link::{ned_to_enu, Endpoint, LinkCounters};
 use crate::standin::Report;
@@ -74,6 +80,21 @@ pub enum ReportError {
          one, more than 10 S_max dt = {max_m} m"
     )]
     Jump { uav: usize, jump_m: f64, max_m: f64 },
+    #[error(
+        "refused the first position of UAV {uav}'s vehicle: ({x:.1}, {y:.1}) is outside the area \
+         grown by the arrival radius ({margin_m} m)"
+    )]
+    FirstOutside {
+        uav: usize,
+        x: f64,
+        y: f64,
+        margin_m: f64,
+    },
+    #[error(
+        "refused a position of UAV {uav}'s vehicle from another participant than the one its \
+         reports come from"
+    )]
+    Foreign { uav: usize },
 }
 
 /// What happened to a vehicle's position, at which step.
@@ -99,6 +120,11 @@ pub struct VehicleLog {
 #[derive(Debug, Clone)]
 pub struct VehicleWatch {
     max_jump_m: f64,
+    /// The area (x, y maxima, from 0) and the arrival radius a first report may lie within.
+    area: [f64; 2],
+    margin_m: f64,
+    /// Per vehicle, the participant its reports are taken from (over DDS).
+    source_of: Vec<Option<Participant>>,
     started: Instant,
     last_good: Vec<Option<(Report, Instant)>>,
     lost: Vec<bool>,
@@ -106,10 +132,21 @@ pub struct VehicleWatch {
 }
 
 impl VehicleWatch {
-    /// The watch of `n` vehicles whose speed is bounded by `s_max_mps`, stepping `dt_s`.
-    pub fn new(source: &VehicleSource, n: usize, s_max_mps: f64, dt_s: f64) -> VehicleWatch {
+    /// The watch of `n` vehicles whose speed is bounded by `s_max_mps`, stepping `dt_s`, in an
+    /// area of `area` metres (x, y from 0) with arrival radius `margin_m`.
+    pub fn new(
+        source: &VehicleSource,
+        n: usize,
+        s_max_mps: f64,
+        dt_s: f64,
+        area: [f64; 2],
+        margin_m: f64,
+    ) -> VehicleWatch {
         VehicleWatch {
             max_jump_m: 10.0 * s_max_mps * dt_s,
+            area,
+            margin_m,
+            source_of: vec![None; n],
             started: Instant::now(),
             last_good: vec![None; n],
             lost: vec![false; n],
@@ -149,11 +186,27 @@ impl VehicleWatch {
             );
             return refuse(ReportError::NotFinite { uav, what }, &mut self.log);
         }
-        if let Some((l, _)) = last {
-            let jump_m = (r.enu[0] - l.enu[0]).hypot(r.enu[1] - l.enu[1]);
-            if jump_m > self.max_jump_m {
-                let max_m = self.max_jump_m;
-                return refuse(ReportError::Jump { uav, jump_m, max_m }, &mut self.log);
+        match last {
+            Some((l, _)) => {
+                let jump_m = (r.enu[0] - l.enu[0]).hypot(r.enu[1] - l.enu[1]);
+                if jump_m > self.max_jump_m {
+                    let max_m = self.max_jump_m;
+                    return refuse(ReportError::Jump { uav, jump_m, max_m }, &mut self.log);
+                }
+            }
+            None => {
+                let m = self.margin_m;
+                let inside = |v: f64, max: f64| (-m..=max + m).contains(&v);
+                if !(inside(r.enu[0], self.area[0]) && inside(r.enu[1], self.area[1])) {
+                    let (x, y) = (r.enu[0], r.enu[1]);
+                    let e = ReportError::FirstOutside {
+                        uav,
+                        x,
+                        y,
+                        margin_m: m,
+                    };
+                    return refuse(e, &mut self.log);
+                }
             }
         }
         *last = Some((*r, now));
@@ -167,6 +220,27 @@ impl VehicleWatch {
             });
         }
         Ok(())
+    }
+
+    /// Whether a report of UAV `uav`'s vehicle from participant `from` may be taken: from the
+    /// participant of its first good report, or from any while it has none (never heard, or
+    /// lost). A refused one is counted.
+    pub fn admit(&mut self, uav: usize, from: Participant) -> Result<(), ReportError> {
+        match self.source_of.get(uav).copied().flatten() {
+            Some(p) if p != from => {
+                self.log.refused_reports[uav] += 1;
+                Err(ReportError::Foreign { uav })
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Takes UAV `uav`'s reports from `from` from now on, if none is set (after a good report
+    /// from it).
+    pub fn lock(&mut self, uav: usize, from: Participant) {
+        if let Some(s @ None) = self.source_of.get_mut(uav) {
+            *s = Some(from);
+        }
     }
 
     /// Marks the vehicles with no good report for the lease at `now` (during step `step`) as
@@ -183,6 +257,7 @@ impl VehicleWatch {
             };
             if !self.lost[u] && now.saturating_duration_since(heard) > POSITION_LEASE {
                 self.lost[u] = true;
+                self.source_of[u] = None;
                 any = true;
                 tracing::warn!(
                     uav = u,
@@ -391,7 +466,7 @@ mod tests {
 
     #[test]
     fn a_vehicle_never_heard_is_lost_only_in_real_time() {
-        let mut w = VehicleWatch::new(&VehicleSource::Model, 1, 30.0, 0.5);
+        let mut w = VehicleWatch::new(&VehicleSource::Model, 1, 30.0, 0.5, AREA, 15.0);
         let later = Instant::now() + Duration::from_secs(2);
         assert!(!w.expire(later, 0, false));
         assert_eq!(w.lost(), &[false]);
@@ -401,7 +476,7 @@ mod tests {
 
     #[test]
     fn nan_and_jumps_are_refused_and_counted() {
-        let mut w = VehicleWatch::new(&VehicleSource::Model, 2, 30.0, 0.5);
+        let mut w = VehicleWatch::new(&VehicleSource::Model, 2, 30.0, 0.5, AREA, 15.0);
         let now = Instant::now();
         assert!(w.check(0, &report(10.0, 10.0), now, 0).is_ok());
         // 10 S_max dt = 150 m: 149 m is a move, 151 m a jump.
@@ -421,9 +496,61 @@ mod tests {
         );
     }
 
+    /// The paper's area.
+    const AREA: [f64; 2] = [1000.0, 1000.0];
+
+    #[test]
+    fn a_first_report_outside_the_grown_area_is_refused() {
+        let mut w = VehicleWatch::new(&VehicleSource::Model, 2, 30.0, 0.5, AREA, 15.0);
+        let now = Instant::now();
+        // Within 15 m of the area, on either side, is a start; farther out is not.
+        for (x, y) in [(-15.0, 500.0), (1015.0, 1015.0), (0.0, -3.0)] {
+            let mut w2 = w.clone();
+            assert!(w2.check(0, &report(x, y), now, 0).is_ok(), "({x}, {y})");
+        }
+        let e = w.check(0, &report(-15.1, 500.0), now, 0).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("(-15.1, 500.0) is outside the area grown by the arrival radius (15 m)"),
+            "{e}"
+        );
+        let e = w.check(1, &report(400.0, 1100.0), now, 0).unwrap_err();
+        assert!(matches!(e, ReportError::FirstOutside { uav: 1, .. }));
+        assert_eq!(w.log().refused_reports, vec![1, 1]);
+        // Once a first one is good, later ones are judged by their jump, not the area.
+        w.check(0, &report(1010.0, 500.0), now, 0).unwrap();
+        assert!(w.check(0, &report(1100.0, 500.0), now, 1).is_ok());
+    }
+
+    #[test]
+    fn reports_are_taken_from_one_participant_until_the_vehicle_is_lost() {
+        let mut w = VehicleWatch::new(&VehicleSource::RosPose, 2, 30.0, 0.5, AREA, 15.0);
+        let (a, b) = (Participant([1; 12]), Participant([2; 12]));
+        let t0 = Instant::now();
+        // Before any good report, anyone may report; the first good one's sender is kept.
+        assert!(w.admit(0, b).is_ok() && w.admit(0, a).is_ok());
+        w.check(0, &report(10.0, 10.0), t0, 0).unwrap();
+        w.lock(0, a);
+        w.lock(0, b);
+        assert!(w.admit(0, a).is_ok());
+        let e = w.admit(0, b).unwrap_err();
+        assert_eq!(e, ReportError::Foreign { uav: 0 });
+        assert!(e.to_string().contains("another participant"), "{e}");
+        // UAV 1 is not locked by UAV 0's sender.
+        assert!(w.admit(1, b).is_ok());
+        assert_eq!(w.log().refused_reports, vec![1, 0]);
+        // Lost: the next good report, from whoever, locks again (a restarted driver).
+        assert!(w.expire(t0 + Duration::from_secs(1), 1, true));
+        assert!(w.admit(0, b).is_ok());
+        w.check(0, &report(12.0, 10.0), t0 + Duration::from_secs(1), 2)
+            .unwrap();
+        w.lock(0, b);
+        assert_eq!(w.admit(0, a), Err(ReportError::Foreign { uav: 0 }));
+    }
+
     #[test]
     fn a_silent_vehicle_is_lost_after_the_lease_and_back_when_it_reports() {
-        let mut w = VehicleWatch::new(&VehicleSource::Model, 2, 30.0, 0.5);
+        let mut w = VehicleWatch::new(&VehicleSource::Model, 2, 30.0, 0.5, AREA, 15.0);
         let t0 = Instant::now();
         w.check(0, &report(1.0, 1.0), t0, 0).unwrap();
         w.check(1, &report(2.0, 2.0), t0, 0).unwrap();

@@ -1,7 +1,7 @@
 //! Liveness: every node publishes a heartbeat every [`PERIOD`] (and a last one with `leaving`
 //! set when it stops in order), the sim and the association node on `/heartbeat`, gateway N on
 //! `/uavN/gateway_heartbeat` (only the sim watches the gateways); a peer silent for longer than
-//! [`LEASE`] is dead.
+//! its lease ([`lease`]: [`LEASE`] for small fleets, longer for large ones) is dead.
 //!
 //! A heartbeat topic rather than DDS liveliness QoS: RustDDS does not report liveliness changes
 //! through ros2-client, and a topic also carries who the peer is (node kind, UAV, mission) to
@@ -17,8 +17,27 @@ use crate::mission::{Dropped, MissionId, Participant, Tally};
 
 /// How often a node says it is alive.
 pub const PERIOD: Duration = Duration::from_millis(100);
-/// How long a peer may be silent before it counts as dead (ten periods).
+/// How long a peer of a small fleet may be silent before it counts as dead (ten periods).
 pub const LEASE: Duration = Duration::from_secs(1);
+
+/// The lease of a mission of `uavs` UAVs and `eds` EDs: `LEASE`, or 50 ms per process of the
+/// suite (U + 2) plus 20 us per UAV-ED pair if that is longer, so (20, 5000) 3.1 s and
+/// (50, 10,000) 12.6 s. Every node beats from its one event loop, which also serialises its
+/// step's samples (the U x V gains: 4 MB at (50, 10,000)) and shares the CPU with the other
+/// U + 1 processes; with the 1 s lease a (50, 10,000) mission on a loaded 2-core machine lost
+/// every peer at step 0. All nodes compile the same scenario, so they agree on it.
+pub fn lease(uavs: usize, eds: usize) -> Duration {
+    let scaled = 0.05 * (uavs as f64 + 2.0) + 20e-6 * uavs as f64 * eds as f64;
+    LEASE.max(Duration::from_secs_f64(scaled.min(60.0)))
+}
+
+/// The default lock-step start timeout of a mission of `uavs` x `eds` (how long the sim waits
+/// for step 0's answers while the nodes start): 300 s, plus 3 ms per UAV-ED pair (a gateway
+/// builds the scenario and its observation tables before its first answer: about 55 s at
+/// (20, 5000) on a loaded machine), so (20, 5000) 600 s and (50, 10,000) 1,800 s.
+pub fn start_timeout(uavs: usize, eds: usize) -> Duration {
+    Duration::from_secs_f64(300.0 + 3e-3 * uavs as f64 * eds as f64)
+}
 
 /// A node of the suite, as its heartbeat names it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -177,6 +196,19 @@ impl Peers {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_lease_and_the_start_timeout_grow_with_the_fleet() {
+        // Small fleets keep the 1 s lease (the liveness tests time it).
+        assert_eq!(lease(2, 50), LEASE);
+        assert_eq!(lease(5, 400), LEASE);
+        // 0.05 * 22 + 20e-6 * 100,000 = 3.1 s; 0.05 * 52 + 20e-6 * 500,000 = 12.6 s.
+        assert!((lease(20, 5000).as_secs_f64() - 3.1).abs() < 1e-9);
+        assert!((lease(50, 10_000).as_secs_f64() - 12.6).abs() < 1e-9);
+        assert_eq!(lease(1000, 1_000_000), Duration::from_secs(60));
+        assert_eq!(start_timeout(2, 50), Duration::from_secs_f64(300.3));
+        assert_eq!(start_timeout(50, 10_000), Duration::from_secs(1800));
+    }
 
     #[test]
     fn peers_join_leave_are_lost_and_come_back() {

@@ -98,10 +98,10 @@ topic_table! {
     suite {
         /// `/eds`, glo_msgs/EdPositions: the ED layout, sent once; latched.
         eds: "eds", EdPositions, Latched;
-        /// `/gains`, glo_msgs/GainMatrix: G[t], dB, U x V; step QoS.
-        gains: "gains", GainMatrix, Step;
-        /// `/association`, glo_msgs/Association: A[t]; step QoS.
-        association: "association", Association, Step;
+        /// `/gains`, glo_msgs/GainMatrix: G[t], dB, U x V; bulk step QoS.
+        gains: "gains", GainMatrix, BulkStep;
+        /// `/association`, glo_msgs/Association: A[t]; bulk step QoS.
+        association: "association", Association, BulkStep;
         /// `/metrics`, glo_msgs/StepMetrics; step QoS.
         metrics: "metrics", StepMetrics, Step;
         /// `/heartbeat`, glo_msgs/Heartbeat: the sim's and the association node's sign of
@@ -614,6 +614,19 @@ mod tests {
         assert_eq!(t.vehicle_pose(0).qos, qos::sensor());
         assert_eq!(t.neighbours(0).erased().ty, MsgType::PoseArray);
         assert_eq!(t.neighbours(0).qos, qos::step(400));
+        // The history is bounded by what a node needs, not by the mission's length.
+        assert_eq!(t.gains().qos, qos::bulk_step(400));
+        assert_eq!(t.association().qos, qos::bulk_step(400));
+        assert_eq!(qos::step(400), qos::step(100_000));
+        assert_eq!(
+            (
+                qos::step_depth(5),
+                qos::step_depth(400),
+                qos::bulk_step_depth(5),
+                qos::bulk_step_depth(400)
+            ),
+            (6, 64, 6, 8)
+        );
         assert_eq!(t.gateway_heartbeat(3).ros(), "/uav3/gateway_heartbeat");
         assert_eq!(t.gateway_heartbeat(3).qos, qos::heartbeat());
     }

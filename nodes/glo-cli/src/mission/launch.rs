@@ -13,8 +13,16 @@
 //! (`DEFAULT_SUITE`), so `glo` needs no file beside it; `glo mission --suite FILE` reads another
 //! one at run time, and `launch_scripts/glo.launch.py` reads the same file when it runs.
 //!
-//! A node that dies early stops the mission: the others are stopped and the error names the
-//! node, its exit status and the tail of its log.
+//! A node that dies early stops the mission (the others are stopped and the error names the
+//! node, its exit status and the tail of its log), unless the suite description has it
+//! `respawn`, as ROS 2 launch's `respawn`, `respawn_delay` and `respawn_max_retries`: it is
+//! started again after its delay, with the same arguments, its stderr appended to the same
+//! log, and every exit is reported in the run's `respawns` (`Respawned`). The built-in suite
+//! respawns the gateways (the sim counts a lost gateway's steps and re-associates its EDs
+//! meanwhile; see the README's liveness section); a dead sim or association node stops the
+//! suite. A node that has used up its retries stays down and the mission goes on without it.
+//! An instance that exits within `MIN_UPTIME` (2 s) of its start is not respawned: it failed to
+//! start (a policy its card refuses, a bad config), and the suite stops naming it.
 //!
 //! Supervision: no child outlives the launcher.
 //! - SIGINT, SIGTERM or SIGHUP to the launcher (`catch_stop_signals`, which `Supervisor::new`
@@ -167,6 +175,84 @@ pub struct NodeSpec {
     /// stops the node itself.
     #[serde(default)]
     pub prefix: Vec<String>,
+    /// Start the node again when it exits before the mission ends (ROS 2 launch's `respawn`);
+    /// the main node cannot.
+    #[serde(default)]
+    pub respawn: bool,
+    /// Seconds between an exit and the new start (ROS 2 launch's `respawn_delay`, default 0).
+    #[serde(default)]
+    pub respawn_delay: Option<f64>,
+    /// How many times it is started again at most; -1 (the default) for no limit (ROS 2
+    /// launch's `respawn_max_retries`).
+    #[serde(default)]
+    pub respawn_max_retries: Option<i64>,
+}
+
+/// Longest respawn delay a suite description may ask for, seconds.
+const MAX_RESPAWN_DELAY_S: f64 = 3600.0;
+
+impl NodeSpec {
+    /// Its restart policy (`None`: an exit before the mission's end stops the suite); checks
+    /// the respawn keys.
+    fn respawn_policy(&self, origin: &str) -> Result<Option<Respawn>> {
+        let n = &self.name;
+        if !self.respawn {
+            if self.respawn_delay.is_some() || self.respawn_max_retries.is_some() {
+                bail!("suite description {origin}: node {n} sets respawn_delay or respawn_max_retries without respawn = true");
+            }
+            return Ok(None);
+        }
+        if self.main {
+            bail!("suite description {origin}: node {n} is main and cannot respawn (its exit ends the mission)");
+        }
+        let delay = self.respawn_delay.unwrap_or(0.0);
+        if !(0.0..=MAX_RESPAWN_DELAY_S).contains(&delay) {
+            bail!("suite description {origin}: node {n}: respawn_delay {delay} must be 0 to {MAX_RESPAWN_DELAY_S} s");
+        }
+        let max_retries = match self.respawn_max_retries.unwrap_or(-1) {
+            -1 => None,
+            r if (0..=i64::from(u32::MAX)).contains(&r) => Some(r as u32),
+            r => bail!("suite description {origin}: node {n}: respawn_max_retries {r} must be -1 (no limit) or >= 0"),
+        };
+        Ok(Some(Respawn {
+            delay: Duration::from_secs_f64(delay),
+            max_retries,
+        }))
+    }
+}
+
+/// When and how often a node that exits early is started again.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Respawn {
+    /// Between the exit and the new start.
+    pub delay: Duration,
+    /// At most this many new starts (`None`: no limit).
+    pub max_retries: Option<u32>,
+}
+
+/// One early exit of a respawning node (the run's `respawns`, in the order they happened).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Respawned {
+    /// The process's name.
+    pub process: String,
+    /// Its exit status, as `std::process::ExitStatus` prints it.
+    pub exit: String,
+    /// Seconds from the start of the suite to the exit.
+    pub exited_at_s: f64,
+    /// Seconds from the start of the suite to the new start; `None` when it was not started
+    /// again (its retries used up, the new start failed, or the mission ended first).
+    pub restarted_at_s: Option<f64>,
+    /// Its new pid.
+    pub pid: Option<u32>,
+}
+
+/// What a run returns: the main node's stdout and the respawns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunOutput {
+    /// The main node's stdout (the mission summary).
+    pub stdout: String,
+    /// Every early exit of a respawning node.
+    pub respawns: Vec<Respawned>,
 }
 
 /// The whole suite.
@@ -175,19 +261,26 @@ pub struct NodeSpec {
 pub struct SuiteSpec {
     /// Its processes, in start order.
     pub node: Vec<NodeSpec>,
+    /// Where it was read from, for messages.
+    #[serde(skip)]
+    pub origin: String,
 }
 
 impl SuiteSpec {
     /// Parses a suite description; exactly one node must be `main`.
     pub fn parse(text: &str, origin: &str) -> Result<SuiteSpec> {
-        let s: SuiteSpec =
+        let mut s: SuiteSpec =
             toml::from_str(text).with_context(|| format!("suite description {origin}"))?;
+        s.origin = origin.to_string();
         let mains = s.node.iter().filter(|n| n.main).count();
         if mains != 1 {
             bail!("suite description {origin}: {mains} nodes are marked main, exactly one must be");
         }
         if s.node.iter().any(|n| n.main && n.per_uav) {
             bail!("suite description {origin}: the main node cannot be per_uav");
+        }
+        for n in &s.node {
+            n.respawn_policy(origin)?;
         }
         Ok(s)
     }
@@ -231,6 +324,8 @@ pub struct Process {
     pub args: Vec<String>,
     /// What it is to the run.
     pub role: Role,
+    /// Its restart policy (nodes only; `None`: its early exit stops the run).
+    pub respawn: Option<Respawn>,
 }
 
 /// Where the suite's programs come from.
@@ -357,6 +452,7 @@ pub fn plan(
                 program,
                 args,
                 role: if n.main { Role::Main } else { Role::Node },
+                respawn: n.respawn_policy(&spec.origin)?,
             });
         }
     }
@@ -373,6 +469,7 @@ pub fn vehicle_process(bins: &Binaries, config: &Path) -> Result<Process> {
         program,
         args,
         role: Role::Node,
+        respawn: None,
     })
 }
 
@@ -381,6 +478,21 @@ struct Running {
     child: Child,
     log: PathBuf,
     role: Role,
+    /// What it was started as (to start it again).
+    process: Process,
+    /// When this instance started.
+    started: Instant,
+    /// How many times it has been started again.
+    respawns: u32,
+}
+
+/// A respawning node waiting for its new start.
+struct Pending {
+    process: Process,
+    due: Instant,
+    respawns: u32,
+    /// Its entry in the run's `respawns`.
+    event: usize,
 }
 
 impl Running {
@@ -437,7 +549,16 @@ pub struct Supervisor {
     run_dir: PathBuf,
     /// In start order; a process leaves once it has been waited for.
     running: Vec<Running>,
+    /// How long an instance of a respawning node must have run for its exit to be respawned
+    /// (`MIN_UPTIME`).
+    min_uptime: Duration,
 }
+
+/// A respawning node whose instance exits sooner than this after its start failed to start
+/// (a bad policy, a bad config: a respawn would only repeat it) and stops the suite like any
+/// other node, as supervisord's `startsecs`; only an instance that was up this long is
+/// respawned.
+pub const MIN_UPTIME: Duration = Duration::from_secs(2);
 
 impl Supervisor {
     /// A supervisor writing logs and `pids` to `run_dir` (created); catches stop signals.
@@ -448,7 +569,15 @@ impl Supervisor {
         Ok(Supervisor {
             run_dir: run_dir.to_path_buf(),
             running: Vec::new(),
+            min_uptime: MIN_UPTIME,
         })
+    }
+
+    /// The same with another minimum uptime for respawns (tests).
+    #[cfg(test)]
+    fn with_min_uptime(mut self, min_uptime: Duration) -> Supervisor {
+        self.min_uptime = min_uptime;
+        self
     }
 
     /// Starts `p` with stderr to `RUN_DIR/NAME.log` and its pid in `RUN_DIR/pids`; for an
@@ -458,7 +587,7 @@ impl Supervisor {
         if let Some(signal) = stop_requested() {
             return Err(self.interrupted(signal).into());
         }
-        if let Err(e) = self.spawn(p) {
+        if let Err(e) = self.spawn(p, 0) {
             return Err(self.abort(e));
         }
         if let Role::Observer {
@@ -473,9 +602,22 @@ impl Supervisor {
         Ok(())
     }
 
-    fn spawn(&mut self, p: &Process) -> Result<()> {
+    /// Starts `p`, its `respawns`-th new start (0: the first one, which creates its log; a new
+    /// start appends to it after a separating line).
+    fn spawn(&mut self, p: &Process, respawns: u32) -> Result<u32> {
         let log = self.run_dir.join(format!("{}.log", p.name));
-        let err = File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        let err = if respawns == 0 {
+            File::create(&log).with_context(|| format!("creating {}", log.display()))?
+        } else {
+            let mut f = File::options()
+                .append(true)
+                .create(true)
+                .open(&log)
+                .with_context(|| format!("opening {}", log.display()))?;
+            writeln!(f, "---- {} started again ({respawns}) ----", p.name)
+                .with_context(|| format!("writing {}", log.display()))?;
+            f
+        };
         if let Role::Observer { ready_file, .. } = &p.role {
             let _ = std::fs::remove_file(ready_file);
         }
@@ -499,8 +641,12 @@ impl Supervisor {
             child,
             log,
             role: p.role.clone(),
+            process: p.clone(),
+            started: Instant::now(),
+            respawns,
         });
-        record_pid(&self.run_dir, &p.name, pid)
+        record_pid(&self.run_dir, &p.name, pid)?;
+        Ok(pid)
     }
 
     /// Waits until the last started process (an observer) has written `ready`.
@@ -578,9 +724,11 @@ impl Supervisor {
 
     /// Starts `processes` (the suite: one `Role::Main`), waits for the main one (at most
     /// `timeout`), then stops the other nodes and the observers, and returns the main node's
-    /// stdout. Fails naming the process when a node dies early, the main one fails or an
-    /// observer does not stop cleanly; fails with `Interrupted` on a stop signal.
-    pub fn run(mut self, processes: &[Process], timeout: Duration) -> Result<String> {
+    /// stdout and the respawns. A node with a `respawn` policy that exits early is started
+    /// again after its delay while its retries last; any other node that dies early fails the
+    /// run naming it, as do the main one's failure and an observer that does not stop cleanly;
+    /// a stop signal fails it with `Interrupted`.
+    pub fn run(mut self, processes: &[Process], timeout: Duration) -> Result<RunOutput> {
         let mains = processes.iter().filter(|p| p.role == Role::Main).count();
         if mains != 1
             || processes
@@ -589,6 +737,7 @@ impl Supervisor {
         {
             bail!("a run needs exactly one main process and no observer among its nodes");
         }
+        let started = Instant::now();
         for p in processes {
             self.start(p)?;
         }
@@ -604,6 +753,8 @@ impl Supervisor {
             let _ = stdout.read_to_string(&mut s);
             s
         });
+        let mut respawns: Vec<Respawned> = Vec::new();
+        let mut pending: Vec<Pending> = Vec::new();
         let deadline = Instant::now() + timeout;
         let main_status = loop {
             if let Some(signal) = stop_requested() {
@@ -611,11 +762,12 @@ impl Supervisor {
                 let _ = reader.join();
                 return Err(e.into());
             }
-            if let Some(s) = self.running[main_idx]
-                .child
-                .try_wait()
-                .context("waiting for the main node")?
-            {
+            let main = self
+                .running
+                .iter_mut()
+                .find(|r| r.role == Role::Main)
+                .expect("the main node runs until it has exited");
+            if let Some(s) = main.child.try_wait().context("waiting for the main node")? {
                 break s;
             }
             let mut died = None;
@@ -630,14 +782,67 @@ impl Supervisor {
             }
             if let Some((i, s)) = died {
                 // Waited for: it leaves the list, its pid is no longer ours to signal.
-                let Running { name, log, .. } = self.running.remove(i);
-                let e = anyhow::anyhow!(
-                    "{name} exited ({s}) before the mission ended; the suite was stopped. \
-                     Its log ({}):\n{}",
-                    log.display(),
-                    tail(&log, 15)
-                );
-                return Err(self.abort(e));
+                let r = self.running.remove(i);
+                let up = r.started.elapsed();
+                let policy = match r.process.respawn.clone() {
+                    Some(p) if up >= self.min_uptime => p,
+                    respawn => {
+                        let why = if respawn.is_some() {
+                            format!(
+                                ", {:.1} s after it started (an instance must run {:.0} s to be \
+                                 respawned)",
+                                up.as_secs_f64(),
+                                self.min_uptime.as_secs_f64()
+                            )
+                        } else {
+                            String::new()
+                        };
+                        let e = anyhow::anyhow!(
+                            "{} exited ({s}) before the mission ended{why}; the suite was \
+                             stopped. Its log ({}):\n{}",
+                            r.name,
+                            r.log.display(),
+                            tail(&r.log, 15)
+                        );
+                        return Err(self.abort(e));
+                    }
+                };
+                respawns.push(Respawned {
+                    process: r.name.clone(),
+                    exit: s.to_string(),
+                    exited_at_s: started.elapsed().as_secs_f64(),
+                    restarted_at_s: None,
+                    pid: None,
+                });
+                if policy.max_retries.is_some_and(|m| r.respawns >= m) {
+                    tracing::warn!(process = %r.name, status = %s, retries = r.respawns,
+                        "exited before the mission ended and has no respawn left; the mission goes on without it");
+                } else {
+                    tracing::warn!(process = %r.name, status = %s, delay_s = policy.delay.as_secs_f64(),
+                        "exited before the mission ended; respawning it");
+                    pending.push(Pending {
+                        process: r.process,
+                        due: Instant::now() + policy.delay,
+                        respawns: r.respawns + 1,
+                        event: respawns.len() - 1,
+                    });
+                }
+            }
+            let now = Instant::now();
+            let (due, later): (Vec<Pending>, Vec<Pending>) =
+                pending.drain(..).partition(|p| p.due <= now);
+            pending = later;
+            for p in due {
+                match self.spawn(&p.process, p.respawns) {
+                    Ok(pid) => {
+                        let ev = &mut respawns[p.event];
+                        ev.restarted_at_s = Some(started.elapsed().as_secs_f64());
+                        ev.pid = Some(pid);
+                        tracing::info!(process = %p.process.name, pid, respawns = p.respawns, "started again");
+                    }
+                    Err(e) => tracing::warn!(process = %p.process.name, error = %format!("{e:#}"),
+                        "could not be started again; the mission goes on without it"),
+                }
             }
             if Instant::now() > deadline {
                 let e = anyhow::anyhow!(
@@ -650,6 +855,11 @@ impl Supervisor {
             std::thread::sleep(Duration::from_millis(5));
         };
         let main_out = reader.join().unwrap_or_default();
+        let main_idx = self
+            .running
+            .iter()
+            .position(|r| r.role == Role::Main)
+            .expect("one main node");
         let main = self.running.remove(main_idx);
         let mut nodes: Vec<Running> = Vec::new();
         let mut observers: Vec<Running> = Vec::new();
@@ -681,7 +891,10 @@ impl Supervisor {
             );
         }
         observed?;
-        Ok(main_out)
+        Ok(RunOutput {
+            stdout: main_out,
+            respawns,
+        })
     }
 }
 
@@ -741,6 +954,7 @@ mod tests {
             program: "/bin/sh".into(),
             args: vec!["-c".into(), script.into()],
             role,
+            respawn: None,
         }
     }
 
@@ -938,7 +1152,8 @@ mod tests {
             node(dir, "b"),
         ];
         let out = sup.run(&suite, Duration::from_secs(20)).unwrap();
-        assert_eq!(out, "done\n");
+        assert_eq!(out.stdout, "done\n");
+        assert_eq!(out.respawns, []);
         for n in ["obs", "main", "a", "b"] {
             assert!(dir.join(format!("{n}.log")).is_file(), "{n}");
         }
@@ -993,6 +1208,206 @@ mod tests {
         let p = pids(dir);
         assert_eq!(p.len(), 4);
         assert!(p.iter().all(|(_, pid)| !alive(*pid)), "{p:?}");
+    }
+
+    /// A node that dies on its first `fails` starts (exit 3, after the main node is up) and
+    /// stays up after that; each start appends its pid to NAME.starts.
+    fn flaky(dir: &Path, name: &str, fails: u32, respawn: Option<Respawn>) -> Process {
+        let d = dir.display();
+        let script = format!(
+            "echo $$ >> {d}/{name}.starts; n=$(wc -l < {d}/{name}.starts); \
+             while [ ! -e {d}/main.up ]; do sleep 0.01; done; \
+             if [ $n -le {fails} ]; then sleep 0.3; echo \"{name}: crash $n\" >&2; exit 3; fi; \
+             trap 'exit 0' INT; while :; do sleep 0.05; done"
+        );
+        Process {
+            respawn,
+            ..sh(name, &script, Role::Node)
+        }
+    }
+
+    /// A main node that ends once NAME.starts has `n` lines (or after 10 s, printing `late`).
+    fn main_until(dir: &Path, name: &str, n: u32) -> Process {
+        let d = dir.display();
+        let script = format!(
+            "touch {d}/main.up; i=0; \
+             while [ \"$(wc -l < {d}/{name}.starts 2>/dev/null || echo 0)\" -lt {n} ]; do \
+             i=$((i+1)); [ $i -gt 300 ] && echo late && exit 0; sleep 0.01; done; \
+             sleep 0.3; echo done"
+        );
+        sh("main", &script, Role::Main)
+    }
+
+    #[test]
+    fn a_respawning_node_is_started_again_after_its_delay_and_reported() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
+        let policy = Respawn {
+            delay: Duration::from_millis(300),
+            max_retries: None,
+        };
+        let sup = Supervisor::new(dir)
+            .unwrap()
+            .with_min_uptime(Duration::from_millis(200));
+        // Dies twice (each instance after 0.3 s), runs from its third start on.
+        let suite = [main_until(dir, "a", 3), flaky(dir, "a", 2, Some(policy))];
+        let out = sup.run(&suite, Duration::from_secs(20)).unwrap();
+        assert_eq!(out.stdout, "done\n");
+        assert_eq!(out.respawns.len(), 2, "{:?}", out.respawns);
+        let starts: Vec<u32> = std::fs::read_to_string(dir.join("a.starts"))
+            .unwrap()
+            .lines()
+            .map(|l| l.parse().unwrap())
+            .collect();
+        assert_eq!(starts.len(), 3);
+        for (k, r) in out.respawns.iter().enumerate() {
+            assert_eq!(r.process, "a");
+            assert_eq!(r.exit, "exit status: 3");
+            let again = r.restarted_at_s.expect("started again");
+            // Not before its delay.
+            assert!(again - r.exited_at_s >= 0.3, "{r:?}");
+            assert_eq!(r.pid, Some(starts[k + 1]));
+        }
+        // One log, every start in it.
+        let log = std::fs::read_to_string(dir.join("a.log")).unwrap();
+        assert!(
+            log.contains("a: crash 1") && log.contains("a: crash 2"),
+            "{log}"
+        );
+        assert!(log.contains("---- a started again (2) ----"), "{log}");
+        // Each start's pid is in `pids`, and none is left.
+        let p: Vec<i32> = pids(dir)
+            .into_iter()
+            .filter(|(n, _)| n == "a")
+            .map(|(_, p)| p)
+            .collect();
+        assert_eq!(p.len(), 3);
+        assert!(pids(dir).iter().all(|(_, pid)| !alive(*pid)));
+    }
+
+    #[test]
+    fn a_node_out_of_retries_stays_down_and_the_mission_goes_on() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
+        let policy = Respawn {
+            delay: Duration::ZERO,
+            max_retries: Some(1),
+        };
+        let sup = Supervisor::new(dir)
+            .unwrap()
+            .with_min_uptime(Duration::from_millis(200));
+        // It always dies: started once, again once, then left down.
+        let suite = [main_until(dir, "b", 3), flaky(dir, "b", 99, Some(policy))];
+        let out = sup.run(&suite, Duration::from_secs(30)).unwrap();
+        // The main node waited for a third start that never came.
+        assert_eq!(out.stdout, "late\n");
+        assert_eq!(out.respawns.len(), 2, "{:?}", out.respawns);
+        assert!(out.respawns[0].restarted_at_s.is_some());
+        assert_eq!(out.respawns[1].restarted_at_s, None);
+        assert_eq!(out.respawns[1].pid, None);
+        assert_eq!(
+            std::fs::read_to_string(dir.join("b.starts"))
+                .unwrap()
+                .lines()
+                .count(),
+            2
+        );
+    }
+
+    #[test]
+    fn a_respawning_node_that_fails_at_its_start_stops_the_run() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
+        let policy = Respawn {
+            delay: Duration::ZERO,
+            max_retries: None,
+        };
+        // Its instances die 0.3 s after their start, sooner than the 2 s a respawn needs.
+        let sup = Supervisor::new(dir).unwrap();
+        let suite = [main_until(dir, "c", 3), flaky(dir, "c", 99, Some(policy))];
+        let e = format!(
+            "{:#}",
+            sup.run(&suite, Duration::from_secs(30)).unwrap_err()
+        );
+        assert!(
+            e.contains("c exited (exit status: 3) before the mission ended, 0.")
+                && e.contains("s after it started (an instance must run 2 s to be respawned)")
+                && e.contains("c: crash 1"),
+            "{e}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(dir.join("c.starts"))
+                .unwrap()
+                .lines()
+                .count(),
+            1
+        );
+        assert!(pids(dir).iter().all(|(_, pid)| !alive(*pid)));
+    }
+
+    #[test]
+    fn the_respawn_keys_are_checked() {
+        let parse = |extra: &str| {
+            SuiteSpec::parse(
+                &format!(
+                    "[[node]]\nname='sim'\nexecutable='s'\nmain=true\n\
+                     [[node]]\nname='gw'\nexecutable='g'\n{extra}\n"
+                ),
+                "r.toml",
+            )
+        };
+        let e = |extra: &str| format!("{:#}", parse(extra).unwrap_err());
+        let ok = parse("respawn=true\nrespawn_delay=1.5\nrespawn_max_retries=3").unwrap();
+        assert_eq!(
+            ok.node[1].respawn_policy("r.toml").unwrap(),
+            Some(Respawn {
+                delay: Duration::from_millis(1500),
+                max_retries: Some(3)
+            })
+        );
+        let unlimited = parse("respawn=true").unwrap();
+        assert_eq!(
+            unlimited.node[1].respawn_policy("r.toml").unwrap(),
+            Some(Respawn {
+                delay: Duration::ZERO,
+                max_retries: None
+            })
+        );
+        assert!(e("respawn_delay=1")
+            .contains("node gw sets respawn_delay or respawn_max_retries without respawn"));
+        assert!(e("respawn=true\nrespawn_delay=-1")
+            .contains("node gw: respawn_delay -1 must be 0 to 3600 s"));
+        assert!(e("respawn=true\nrespawn_delay=nan").contains("respawn_delay NaN must be"));
+        assert!(
+            e("respawn=true\nrespawn_max_retries=-2").contains("respawn_max_retries -2 must be -1")
+        );
+        assert!(e("respawn='yes'").contains("r.toml"));
+        let main = SuiteSpec::parse(
+            "[[node]]\nname='sim'\nexecutable='s'\nmain=true\nrespawn=true\n",
+            "m.toml",
+        )
+        .unwrap_err();
+        assert!(format!("{main:#}").contains("node sim is main and cannot respawn"));
+        // The built-in suite respawns the gateways after 1 s, and only them.
+        let s = SuiteSpec::load(None).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        for b in ["sim_node", "association_node", "gateway_node"] {
+            std::fs::write(tmp.path().join(b), "").unwrap();
+        }
+        let p = plan(
+            &s,
+            &Binaries::only_in(tmp.path()),
+            &tmp.path().join("c"),
+            2,
+            &[],
+        )
+        .unwrap();
+        let gw = Some(Respawn {
+            delay: Duration::from_secs(1),
+            max_retries: None,
+        });
+        let policies: Vec<_> = p.iter().map(|p| p.respawn.clone()).collect();
+        assert_eq!(policies, [None, None, gw.clone(), gw]);
     }
 
     #[test]

@@ -40,7 +40,8 @@ pub(super) struct Cli {
     #[arg(long, value_name = "S")]
     step_timeout_s: Option<f64>,
     /// Lock step: seconds to wait for step 0's answers, while the other nodes start (a
-    /// gateway loading a policy for a large scenario takes tens of seconds); default 300.
+    /// gateway loading a policy for a large scenario takes tens of seconds); default 300 plus
+    /// 3 ms per UAV-ED pair (`glo_ros::liveness::start_timeout`: 600 s at U = 20, V = 5000).
     #[arg(long, value_name = "S")]
     start_timeout_s: Option<f64>,
     /// Seconds to stay up after the last step, so that readers get the final samples.
@@ -105,7 +106,9 @@ pub(super) fn run(cli: Cli) -> Result<()> {
     let start = cli
         .start_timeout_s
         .or(r.file.suite.start_timeout_s)
-        .unwrap_or(300.0);
+        .unwrap_or_else(|| {
+            glo_ros::liveness::start_timeout(model.n_uavs(), model.n_eds()).as_secs_f64()
+        });
     if !(timeout.is_finite() && timeout > 0.0 && cli.linger_s.is_finite() && cli.linger_s >= 0.0) {
         bail!("--step-timeout-s must be > 0 and --linger-s >= 0");
     }
