@@ -65,6 +65,10 @@ struct Sample {
     got: std::result::Result<(Vec<u8>, i64, Option<i64>), String>,
 }
 
+/// The history depth of the recorder's readers: samples received and not yet taken that it
+/// keeps (as rosbag2 subscribes with a queue of its own).
+const RECORDER_DEPTH: usize = 1000;
+
 /// Subscribes to one topic of the plan: a stream of its samples, owning its subscription.
 struct Subscribe<'a> {
     node: &'a mut Node,
@@ -75,7 +79,17 @@ struct Subscribe<'a> {
 impl MsgVisitor for Subscribe<'_> {
     type Output = Result<LocalBoxStream<'static, Sample>>;
     fn visit<M: SuiteMessage>(self) -> Self::Output {
-        let sub = dds::subscription_at::<M>(self.node, &self.topic.name, &self.topic.qos)?;
+        // The topic's reliability and durability, but a deep history of its own: a sample that
+        // arrives before the recorder took the one before it is kept, not replaced (a reader
+        // keeps its depth, and /clock's is 1). History does not enter DDS QoS matching.
+        let qos = self
+            .topic
+            .qos
+            .clone()
+            .history(ros2_client::qos::History::KeepLast {
+                depth: RECORDER_DEPTH,
+            });
+        let sub = dds::subscription_at::<M>(self.node, &self.topic.name, &qos)?;
         let topic = self.index;
         Ok(futures::stream::unfold(sub, move |sub| async move {
             let got = match sub.async_take().await {
