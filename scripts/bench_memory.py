@@ -109,7 +109,8 @@ def main() -> int:
              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         if not r["ok"]:
-            lines.append(f"| {r['uavs']} | {r['eds']} | {r['steps']} | failed: {r['error'].splitlines()[-1] if r['error'] else '?'} ||||| {r['wall_s']} s |")
+            last = r["error"].splitlines()[-1] if r["error"] else "?"
+            lines.append(f"| {r['uavs']} | {r['eds']} | {r['steps']} | failed: {last} ||||| {r['wall_s']} s |")
             continue
         p = r["peak_rss_mib"]
         lines.append(f"| {r['uavs']} | {r['eds']} | {r['steps']} | {p['sim']} MiB | {p['association']} MiB | {p['gateway_max']} MiB | "
