@@ -533,14 +533,12 @@ def test_mavros_names_by_remapping(binaries, cyclone, tmp_path):
     assert old.samples == [], "setpoints still published under /uav0/setpoint"
 
 
-def test_mavros_pose_drives_the_sim_by_remapping(binaries, cyclone, tmp_path):
-    """The other direction of MAVROS, again by remapping alone: the sim takes UAV 0's position
-    from MAVROS's /uav0/mavros/local_position/pose (`--vehicle-source ros-pose` with
-    /uav0/vehicle_pose remapped onto it; ENU about the vehicle's origin, frame `map`, sensor QoS)
-    and the gateway publishes on /uav0/mavros/setpoint_position/local. Cyclone plays MAVROS with
-    an ideal vehicle: it reads each setpoint and publishes the vehicle there. The poses the sim
-    reports are the ones Cyclone published, and the UAV flies towards the CS."""
-    domain = 153
+def fly_mavros_pose(binaries, cyclone, tmp_path, domain, forge):
+    """Flies the mission of the two tests below; with `forge`, a second Cyclone participant
+    publishes, from step 3 on, a pose 20 m east of the vehicle's on the same topic (the issue's
+    attack: hops small enough to pass the jump check). Returns the sim's summary, the positions
+    published by the genuine vehicle, the poses the sim reported (after step 0), the forged
+    positions, the origin and the setpoints read."""
     steps = 30
     scenario = ["--uavs", "1", "--eds", "20", "--seed", "7",
                 "--set", f"time.steps={steps}", "--set", f"time.t_total_s={steps * DT}"]
@@ -548,6 +546,10 @@ def test_mavros_pose_drives_the_sim_by_remapping(binaries, cyclone, tmp_path):
     sensor = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(5),
                  Policy.DataRepresentation(use_cdrv0_representation=True))
     local_pose = DataWriter(dp, Topic(dp, "rt/uav0/mavros/local_position/pose", idl.PoseStamped), qos=sensor)
+    forger = None
+    if forge:
+        other = cyclone(domain)
+        forger = DataWriter(other, Topic(other, "rt/uav0/mavros/local_position/pose", idl.PoseStamped), qos=sensor)
     setpoints = Inbox(dp, "rt/uav0/mavros/setpoint_position/local", idl.PoseStamped)
     pose = Inbox(dp, "rt/uav0/pose", idl.PoseStamped)
     common = [*scenario, "--domain-id", domain, "--loopback", "--mission-id", "5eed"]
@@ -558,7 +560,7 @@ def test_mavros_pose_drives_the_sim_by_remapping(binaries, cyclone, tmp_path):
                      "--ros-args", "-r", "/uav0/setpoint:=/uav0/mavros/setpoint_position/local"],
                     tmp_path, "gateway")
     procs = (sim, association, gateway)
-    published = set()
+    published, forged = set(), set()
     t0 = time.monotonic()
     try:
         first = pose.wait_for(lambda s: step_of(s.header) == 0, 20, procs)
@@ -567,15 +569,21 @@ def test_mavros_pose_drives_the_sim_by_remapping(binaries, cyclone, tmp_path):
         local = (0.0, 0.0)
         while sim.poll() is None:
             setpoints.poll()
+            pose.poll()
             if setpoints.samples:
                 p = setpoints.samples[-1].pose.position
                 local = (p.x - origin[0], p.y - origin[1])
             now = time.time()
-            m = idl.PoseStamped(header=idl.Header(stamp=idl.Time(sec=int(now), nanosec=int((now % 1) * 1e9)),
-                                                  frame_id="map"))
+            stamp = idl.Header(stamp=idl.Time(sec=int(now), nanosec=int((now % 1) * 1e9)), frame_id="map")
+            m = idl.PoseStamped(header=stamp)
             m.pose.position = idl.Point(x=local[0], y=local[1], z=ALTITUDE)
             local_pose.write(m)
             published.add((origin[0] + local[0], origin[1] + local[1]))
+            if forger is not None and any(step_of(s.header) >= 3 for s in pose.samples):
+                f = idl.PoseStamped(header=stamp)
+                f.pose.position = idl.Point(x=local[0] + 20.0, y=local[1], z=ALTITUDE)
+                forger.write(f)
+                forged.add((origin[0] + local[0] + 20.0, origin[1] + local[1]))
             assert time.monotonic() - t0 < 60, "the mission did not end"
             time.sleep(0.05)
         assert sim.returncode == 0, log_of(tmp_path, "sim")
@@ -584,11 +592,36 @@ def test_mavros_pose_drives_the_sim_by_remapping(binaries, cyclone, tmp_path):
         for p in procs:
             stop(p)
     summary = json.loads((tmp_path / "sim.out").read_text())
+    reported = [(p.pose.position.x, p.pose.position.y) for p in pose.samples if step_of(p.header) > 0]
+    return summary, published, reported, forged, origin, setpoints
+
+
+def test_mavros_pose_drives_the_sim_by_remapping(binaries, cyclone, tmp_path):
+    """The other direction of MAVROS, again by remapping alone: the sim takes UAV 0's position
+    from MAVROS's /uav0/mavros/local_position/pose (`--vehicle-source ros-pose` with
+    /uav0/vehicle_pose remapped onto it; ENU about the vehicle's origin, frame `map`, sensor QoS)
+    and the gateway publishes on /uav0/mavros/setpoint_position/local. Cyclone plays MAVROS with
+    an ideal vehicle: it reads each setpoint and publishes the vehicle there. The poses the sim
+    reports are the ones Cyclone published, and the UAV flies towards the CS."""
+    summary, published, reported, _, origin, setpoints = fly_mavros_pose(binaries, cyclone, tmp_path, 153, False)
     assert summary["vehicles"]["source"] == "ros-pose", summary
     assert summary["vehicles"]["refused_reports"] == [0], summary["vehicles"]
-    reported = [(p.pose.position.x, p.pose.position.y) for p in pose.samples if step_of(p.header) > 0]
     assert reported and all(r in published or r == origin for r in reported), (reported[:5], list(published)[:5])
     last = reported[-1]
     assert math.hypot(last[0] - origin[0], last[1] - origin[1]) > 50.0, (origin, last)
     assert all(s.header.frame_id == "map" for s in setpoints.samples)
     print(f"\nMAVROS by remapping: {len(setpoints.samples)} setpoints read, the UAV flew from {origin} to {last}")
+
+
+def test_vehicle_poses_from_another_participant_are_refused(binaries, cyclone, tmp_path):
+    """Issue 27, hostile positions: once the vehicle's first good pose came from one participant,
+    poses from another one on the same topic (20 m hops, which pass the jump check) are refused
+    and counted, and the sim reports none of them."""
+    summary, published, reported, forged, origin, _ = fly_mavros_pose(binaries, cyclone, tmp_path, 154, True)
+    assert forged, "the forger published nothing"
+    refused = summary["vehicles"]["refused_reports"][0]
+    assert refused > 0, summary["vehicles"]
+    assert summary["dropped"] == {"UAV 0's vehicle position": {"refused": refused}}, summary["dropped"]
+    assert reported and all(r in published or r == origin for r in reported), (reported[:5], list(forged)[:5])
+    assert not any(r in forged for r in reported)
+    print(f"\nforged poses at {len(forged)} distinct positions, {refused} samples refused, none flown")
