@@ -14,7 +14,9 @@ fi
 # here has no netem); installed from Debian when run as root, else that test says it skipped.
 if [ "$(id -u)" = 0 ] && ! command -v nft >/dev/null && command -v apt-get >/dev/null; then
   echo "== installing nftables (apt)"
-  DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends nftables >/dev/null \
+  { DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends nftables >/dev/null 2>&1 \
+    || { apt-get update -qq >/dev/null 2>&1 \
+         && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends nftables >/dev/null 2>&1; }; } \
     || echo "could not install nftables: the lossy-link test will skip"
 fi
 echo "== installing pinned Python dependencies"
