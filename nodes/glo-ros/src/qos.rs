@@ -51,31 +51,26 @@ pub fn bulk_step_depth(steps: usize) -> usize {
 
 /// `/eds`: reliable, transient local, keep last 1.
 pub fn latched() -> QosProfile {
+    durable(1)
+}
+
+/// Reliable, transient local, keep last `depth`: the latched, step and bulk step profiles.
+fn durable(depth: usize) -> QosProfile {
     QosProfile::publisher_default()
         .reliability_reliable(WhenFull::DEFAULT)
         .durability(Durability::TransientLocal)
-        .history(History::KeepLast { depth: 1 })
+        .history(History::KeepLast { depth })
 }
 
 /// Per-step topics of a mission of `steps` steps: reliable, transient local, keep last
 /// `step_depth(steps)`.
 pub fn step(steps: usize) -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
-        .durability(Durability::TransientLocal)
-        .history(History::KeepLast {
-            depth: step_depth(steps),
-        })
+    durable(step_depth(steps))
 }
 
 /// `/gains`, `/association`: reliable, transient local, keep last `bulk_step_depth(steps)`.
 pub fn bulk_step(steps: usize) -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
-        .durability(Durability::TransientLocal)
-        .history(History::KeepLast {
-            depth: bulk_step_depth(steps),
-        })
+    durable(bulk_step_depth(steps))
 }
 
 /// `/clock`: best effort, volatile, keep last 1.
