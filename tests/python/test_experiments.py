@@ -163,3 +163,46 @@ def test_the_plan_costs_runs_from_measured_speeds(tmp_path):
     assert cost.run_seconds(run, speeds) == pytest.approx(cost.START_S + 2e6 * 2.5e-4 + 20 * cost.FLY_S)
     assert cost.run_seconds(RunSpec("heuristic", {"eds": 50}, seeds), speeds) == pytest.approx(20 * cost.FLY_S)
     assert cost.run_seconds(RunSpec("qmix", {"eds": 50}, seeds), speeds) is None
+
+
+class Killed(BaseException):
+    """Stands for a SIGKILL: not an Exception, so the run is not recorded as failed."""
+
+
+@pytest.mark.skipif(not GLO.exists(), reason="needs the release build of glo (cargo build --release)")
+def test_an_interrupted_run_continues_from_its_checkpoint_and_ends_as_an_uninterrupted_one(tmp_path, monkeypatch):
+    from glo_train import checkpoint
+    from glo_train.experiments import runs
+
+    cfg = {**budget("smoke").overrides("mappo"), "seed": 7, "total_steps": 4 * 160, "checkpoint_every": 1,
+           "sets": ["time.steps=40", "time.t_total_s=20.0"]}
+    spec = RunSpec("mappo", cfg, (2001,))
+    whole = runs.execute(spec, tmp_path / "whole")
+    assert whole["status"] == "ok" and "resumed_at" not in whole
+    # The same run, killed right after its second checkpoint was written.
+    save, saved = checkpoint.save, []
+
+    def save_then_die(path, learner, cfg_, envs, update, *a, **k):
+        save(path, learner, cfg_, envs, update, *a, **k)
+        saved.append(update)
+        if update == 2:
+            raise Killed
+
+    monkeypatch.setattr(checkpoint, "save", save_then_die)
+    with pytest.raises(Killed):
+        runs.execute(spec, tmp_path / "cut")
+    monkeypatch.setattr(checkpoint, "save", save)
+    run_dir = tmp_path / "cut" / "runs" / spec.name()
+    assert saved == [1, 2] and not (run_dir / "result.json").exists()
+    # An update logged after the last checkpoint is dropped on resumption, not logged twice.
+    with open(run_dir / "progress.jsonl", "a") as f:
+        f.write(json.dumps({"update": 3, "stale": True}) + "\n")
+    again = runs.execute(spec, tmp_path / "cut")
+    assert again["status"] == "ok", again.get("error")
+    assert again["resumed_at"] == {"update": 2, "env_steps": 2 * 160}
+    rows = [json.loads(line) for line in (run_dir / "progress.jsonl").read_text().splitlines()]
+    assert [r["update"] for r in rows] == [1, 2, 3, 4] and not any(r.get("stale") for r in rows)
+    csv_updates = [int(r["update"]) for r in csv.DictReader(open(run_dir / "progress.csv"))]
+    assert csv_updates == [1, 2, 3, 4]
+    # Same weights, RNG and layouts from the checkpoint on: the flown result is the whole run's.
+    assert again["per_seed"] == whole["per_seed"]

@@ -105,11 +105,57 @@ def execute(spec: RunSpec, root: Path) -> dict:
         return _execute_locked(spec, run_dir, done)
 
 
+def resumable(spec: RunSpec, run_dir: Path) -> dict | None:
+    """The checkpoint an interrupted run of ``spec`` left in ``run_dir``, when it is this spec's
+    (same learner, same config) and readable; None otherwise (the run then starts afresh)."""
+    ck_path, spec_path = run_dir / "checkpoint.pt", run_dir / "spec.json"
+    if spec.learner in BASELINES or not ck_path.exists() or not spec_path.exists():
+        return None
+    try:
+        if json.loads(spec_path.read_text()) != json.loads(json.dumps(spec.to_json())):
+            return None
+        from .. import checkpoint
+
+        ck = checkpoint.load(ck_path)
+    except Exception:  # noqa: BLE001 - a torn or foreign checkpoint: start afresh
+        return None
+    if ck.get("learner") != spec.learner or not isinstance(ck.get("update"), int):
+        return None
+    return ck
+
+
+def truncate_progress(run_dir: Path, update: int) -> None:
+    """Drops the progress rows after ``update`` (written after the last checkpoint), so that a
+    resumed run's logs hold every update once."""
+    jl = run_dir / "progress.jsonl"
+    if jl.exists():
+        rows = [line for line in jl.read_text().splitlines() if line.strip()]
+        keep = [line for line in rows if json.loads(line).get("update", 0) <= update]
+        jl.write_text("".join(line + "\n" for line in keep))
+    cs = run_dir / "progress.csv"
+    if cs.exists():
+        lines = cs.read_text().splitlines()
+        head, body = lines[:1], lines[1:]
+        keep = [line for line in body if int(line.split(",", 1)[0]) <= update]
+        cs.write_text("".join(line + "\n" for line in head + keep))
+
+
 def _execute_locked(spec: RunSpec, run_dir: Path, done: Path) -> dict:
-    """Runs ``spec`` in a fresh ``run_dir`` (the caller holds its lock); writes ``done`` last."""
+    """Runs ``spec`` in ``run_dir`` (the caller holds its lock); writes ``done`` last. An
+    interrupted learner run continues from its last checkpoint; anything else starts afresh."""
+    ck = resumable(spec, run_dir)
+    if ck is not None:
+        truncate_progress(run_dir, ck["update"])
+        return _run(spec, run_dir, done, resume_at=(ck["update"], ck["env_steps"]))
     if run_dir.exists():
-        shutil.rmtree(run_dir)  # an interrupted run starts afresh
+        shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True)
+    return _run(spec, run_dir, done, resume_at=None)
+
+
+def _run(spec: RunSpec, run_dir: Path, done: Path, resume_at: tuple[int, int] | None) -> dict:
+    """Runs ``spec`` in the prepared ``run_dir``; ``resume_at`` (update, env steps) continues
+    from its checkpoint. Writes ``done`` last."""
     (run_dir / "spec.json").write_text(json.dumps(spec.to_json(), indent=1) + "\n")
     t0 = time.time()
     result = {"spec": spec.to_json(), "name": spec.name(), "status": "ok"}
@@ -117,7 +163,9 @@ def _execute_locked(spec: RunSpec, run_dir: Path, done: Path) -> dict:
         if spec.learner in BASELINES:
             per_seed = fly(spec.learner, spec.test_seeds, scenario_args(spec.config))
         else:
-            per_seed = _train_export_fly(spec, run_dir, result)
+            if resume_at is not None:
+                result["resumed_at"] = {"update": resume_at[0], "env_steps": resume_at[1]}
+            per_seed = _train_export_fly(spec, run_dir, result, resume=resume_at is not None)
         result["per_seed"] = per_seed
         result["mean"] = summarise(per_seed)
     except Exception as e:  # noqa: BLE001 - a run that fails the same way every time is a result
@@ -131,8 +179,9 @@ def _execute_locked(spec: RunSpec, run_dir: Path, done: Path) -> dict:
     return result
 
 
-def _train_export_fly(spec: RunSpec, run_dir: Path, result: dict) -> dict:
-    """Trains, exports and flies a learner run; returns the per-layout summaries."""
+def _train_export_fly(spec: RunSpec, run_dir: Path, result: dict, resume: bool = False) -> dict:
+    """Trains (continuing from ``run_dir``'s checkpoint with ``resume``), exports and flies a
+    learner run; returns the per-layout summaries."""
     from ..cli import export_checkpoint
     from ..learners import learner
 
@@ -142,7 +191,8 @@ def _train_export_fly(spec: RunSpec, run_dir: Path, result: dict) -> dict:
     (run_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
     command = f"glo-experiments run {spec.name()} (learner {spec.learner}, config {run_dir / 'config.json'})"
     (run_dir / "command.txt").write_text(command + "\n")
-    mod.train(cfg, run_dir, learner=spec.learner, log=lambda *a: None)
+    ck = str(run_dir / "checkpoint.pt") if resume else None
+    mod.train(cfg, run_dir, resume=ck, learner=spec.learner, log=lambda *a: None)
     result["train_wall_s"] = time.time() - t0
     onnx = run_dir / f"{spec.name()}.onnx"
     export_checkpoint(run_dir / "checkpoint.pt", onnx, name=spec.name(), command=command, quiet=True)
