@@ -18,24 +18,18 @@ itself announces to (`SPDP_LOCALHOST_PEER_COUNT` = 12), and RustDDS finds it the
 
 import json
 import math
-import os
-import signal
 import subprocess
 import time
-from pathlib import Path
 
 import pytest
+import ros2_idl as idl
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
-
-import ros2_idl as idl
-
-ROOT = Path(__file__).resolve().parents[2]
-BIN = ROOT / "target" / "release"
+from suite_procs import BIN, DT, ROOT, log_of, node_env, stamp_of, start, step_of_stamp, stop
 
 # The largest RustDDS participant index that announces itself to localhost peers (RustDDS sends
 # SPDP to 127.0.0.1 for indices 0..12); Cyclone probes indices 0..=MAX_PARTICIPANT_INDEX of its
@@ -57,7 +51,6 @@ CYCLONEDDS_URI = (
 
 # The paper scenario's mission (`glo scenario`): T = 400 steps of dt = 0.5 s, UAVs at 150 m.
 SCENARIO = ["--uavs", "2", "--eds", "50", "--seed", "7"]
-DT = 0.5
 ALTITUDE = 150.0
 TOL = 1e-9
 
@@ -102,40 +95,6 @@ def cyclone(monkeypatch):
         dp.__del__()  # dds_delete: the participant and all its entities, announced as gone
 
 
-def node_env():
-    """The environment of the suite's processes: no colour codes in their logs."""
-    env = {k: v for k, v in os.environ.items() if k not in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID")}
-    env["NO_COLOR"] = "1"
-    return env
-
-
-def start(cmd, log_dir: Path, name: str):
-    """Starts one process with stdout and stderr in files (never a pipe that could fill up)."""
-    out = open(log_dir / f"{name}.out", "w")
-    err = open(log_dir / f"{name}.err", "w")
-    p = subprocess.Popen([str(c) for c in cmd], cwd=ROOT, stdout=out, stderr=err, env=node_env())
-    p.log_files = (out, err)
-    p.name = name
-    return p
-
-
-def stop(p):
-    """SIGINT (the nodes shut down cleanly on it), then SIGKILL if it lingers."""
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-        try:
-            p.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(timeout=5)
-    for f in p.log_files:
-        f.close()
-
-
-def log_of(log_dir: Path, name: str) -> str:
-    return (log_dir / f"{name}.err").read_text()
-
-
 class Inbox:
     """A Cyclone reader and everything it has taken (valid samples only)."""
 
@@ -169,16 +128,8 @@ class Inbox:
             time.sleep(0.005)
 
 
-def stamp_of(t: int) -> tuple[int, int]:
-    """(sec, nanosec) of the sim time t dt, exactly (dt = 0.5 s)."""
-    ns = t * 500_000_000
-    return ns // 1_000_000_000, ns % 1_000_000_000
-
-
 def step_of(h) -> int:
-    ns = h.stamp.sec * 1_000_000_000 + h.stamp.nanosec
-    assert ns % 500_000_000 == 0, f"stamp {h.stamp} is no step's sim time"
-    return ns // 500_000_000
+    return step_of_stamp(h.stamp.sec, h.stamp.nanosec)
 
 
 def yaw_of(q) -> float:
