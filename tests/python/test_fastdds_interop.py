@@ -156,7 +156,7 @@ def test_a_fastdds_reader_started_first_gets_every_pose_in_20_missions_of_20_and
     full, leave_s, counts = 0, [], []
     for i in range(20):
         reader = fastdds("read", "--domain", domain, "--topic", "rt/uav0/pose", "--topic", "rt/uav1/pose", name=f"reader{i}")
-        run_mission(tmp_path, domain, name=f"mission{i}")
+        _, log_dir = run_mission(tmp_path, domain, name=f"mission{i}")
         t_end = time.monotonic()
         left, after = suite_participants_gone(reader, t_end)
         time.sleep(0.2)
@@ -171,6 +171,9 @@ def test_a_fastdds_reader_started_first_gets_every_pose_in_20_missions_of_20_and
         leave_s.append(after)
         warnings = [line for line in reader.stderr().splitlines() if any(w in line for w in DISPOSAL_WARNINGS)]
         assert not warnings, warnings[:5]
+        # Quiet shutdown: unpatched RustDDS logged two leave_multicast_group errors per node here.
+        node_logs = "".join(f.read_text(errors="replace") for f in sorted(log_dir.iterdir()) if f.is_file())
+        assert "leave_multicast_group" not in node_logs
     assert full == 20, f"{full} of 20 missions delivered every pose: {counts}"
     print(f"\n20 of 20 missions: all 401 poses of both UAVs; the suite's participants gone {max(leave_s):.3f} s "
           f"after the mission at worst (median {sorted(leave_s)[10]:.3f} s)")
