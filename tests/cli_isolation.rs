@@ -41,7 +41,16 @@ fn episode(seed: &str) -> Value {
     json_of(
         glo()
             .current_dir(root())
-            .args(["episode", "--json", "--policy", "heuristic", "--seed", seed])
+            .args([
+                "episode",
+                "--json",
+                "--guard",
+                "on",
+                "--policy",
+                "heuristic",
+                "--seed",
+                seed,
+            ])
             .output()
             .unwrap(),
         "glo episode",

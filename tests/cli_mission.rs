@@ -106,7 +106,7 @@ fn mission_equals_episode(domain: u16, args: &[&str]) -> Value {
     let episode = run_json(
         glo()
             .current_dir(root())
-            .args(["episode", "--json"])
+            .args(["episode", "--json", "--guard", "on"])
             .args(args),
     );
     assert_same(&clean(&mission), &episode, 1e-9, "summary");
@@ -218,6 +218,8 @@ fn glo_alone_flies_the_shipped_mission_with_its_nodes_inside_glo() {
     let episode = run_json(glo().current_dir(root()).args([
         "episode",
         "--json",
+        "--guard",
+        "on",
         "--policy",
         "policies/glo_mappo_u2_v50.onnx",
         "--seed",
@@ -445,12 +447,14 @@ fn a_mission_over_mavlink_with_the_sim_as_px4_equals_the_episode() {
             ])
             .arg(&key),
     );
-    let episode =
-        run_json(
-            glo()
-                .current_dir(root())
-                .args(["episode", "--json", "--policy", "heuristic"]),
-        );
+    let episode = run_json(glo().current_dir(root()).args([
+        "episode",
+        "--json",
+        "--guard",
+        "on",
+        "--policy",
+        "heuristic",
+    ]));
     assert_same(&clean(&mission), &episode, 1e-9, "summary");
 }
 
@@ -512,12 +516,14 @@ fn stray_udp_senders_do_not_take_over_a_gateways_mavlink_link() {
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let sent = noise.join().unwrap();
     assert!(sent >= 100, "{sent} stray datagrams");
-    let episode =
-        run_json(
-            glo()
-                .current_dir(root())
-                .args(["episode", "--json", "--policy", "heuristic"]),
-        );
+    let episode = run_json(glo().current_dir(root()).args([
+        "episode",
+        "--json",
+        "--guard",
+        "on",
+        "--policy",
+        "heuristic",
+    ]));
     assert_same(&clean(&mission), &episode, 1e-9, "summary");
     let log = std::fs::read_to_string(dir.join("run").join("gateway_0.log")).unwrap();
     assert!(log.contains("MAVLink peer locked"), "{log}");

@@ -191,7 +191,16 @@ fn episode(extra: &[&str]) -> serde_json::Value {
     json_of(
         glo()
             .current_dir(root())
-            .args(["episode", "--json", "--policy", "heuristic", "--seed", "7"])
+            .args([
+                "episode",
+                "--json",
+                "--guard",
+                "on",
+                "--policy",
+                "heuristic",
+                "--seed",
+                "7",
+            ])
             .args(extra)
             .output()
             .unwrap(),

@@ -186,7 +186,7 @@ fn flies_through_episode_and_gateways(kind: &str, domains: [u16; 2]) {
         let episode = run_json(
             glo()
                 .current_dir(root())
-                .args(["episode", "--json", "--policy"])
+                .args(["episode", "--json", "--guard", "on", "--policy"])
                 .arg(&onnx)
                 .args(["--onnx-backend", backend, "--trace"])
                 .arg(&trace),

@@ -382,7 +382,16 @@ fn a_gateway_killed_in_lock_step_is_respawned_and_the_mission_completes() {
     // episode`, which a clean mission equals), UAV 0 served more EDs on average and UAV 1
     // fewer.
     let out = Command::new(env!("CARGO_BIN_EXE_glo"))
-        .args(["episode", "--policy", "heuristic", "--eds", "20", "--json"])
+        .args([
+            "episode",
+            "--guard",
+            "on",
+            "--policy",
+            "heuristic",
+            "--eds",
+            "20",
+            "--json",
+        ])
         .args(scenario)
         .output()
         .unwrap();

@@ -28,7 +28,14 @@ const SCENARIO: [&str; 6] = ["--uavs", "2", "--eds", "50", "--seed", "3"];
 fn episode() -> Value {
     json_of(
         glo()
-            .args(["episode", "--json", "--policy", "heuristic"])
+            .args([
+                "episode",
+                "--json",
+                "--guard",
+                "on",
+                "--policy",
+                "heuristic",
+            ])
             .args(SCENARIO)
             .output()
             .unwrap(),
@@ -95,6 +102,77 @@ fn a_vehicle_with_dynamics_does_not_land_on_its_setpoints_and_the_mission_says_s
     let again = mission(63, &["--px4-dds", "--vehicle-dynamics", "rough"]);
     assert_eq!(again["ee_mbit_per_j"], m["ee_mbit_per_j"]);
     assert_eq!(again["arrived"], m["arrived"]);
+}
+
+/// Train-deploy parity with dynamics (issue 25): `glo episode --dynamics mild` flies, inside the
+/// model, the mission that stand-in PX4s with the same dynamics and seed fly over DDS: every
+/// figure agrees to the float32 rounding of PX4's setpoints (1e-4 relative; the vehicle's noise
+/// draws are the same), and with the return guard (on in missions) both UAVs are home, where
+/// without it none is (the heuristic's moves alone are too slow for a lagging vehicle).
+#[test]
+fn a_mission_flown_by_mild_px4_vehicles_equals_the_episode_with_those_dynamics() {
+    let m = mission(
+        64,
+        &[
+            "--px4-dds",
+            "--vehicle-dynamics",
+            "mild",
+            "--vehicle-seed",
+            "4",
+        ],
+    );
+    let e = json_of(
+        glo()
+            .args([
+                "episode",
+                "--json",
+                "--guard",
+                "on",
+                "--policy",
+                "heuristic",
+            ])
+            .args(["--dynamics", "mild", "--set", "dynamics.seed=4"])
+            .args(SCENARIO)
+            .output()
+            .unwrap(),
+        "glo episode",
+    );
+    assert_equals_episode_within(&m, &e, 1e-4);
+    assert_eq!(m["arrived"], 2, "{m}");
+    let (dm, de) = (&m["final_d_cs_m"], &e["final_d_cs_m"]);
+    for u in 0..2 {
+        let (a, b) = (dm[u].as_f64().unwrap(), de[u].as_f64().unwrap());
+        assert!(
+            (a - b).abs() < 0.01,
+            "UAV {u} ended {a} m vs {b} m from the CS"
+        );
+    }
+    // The guard took both over in the episode.
+    assert!(
+        e["guard_steps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|g| g.as_u64().unwrap() > 0),
+        "{e}"
+    );
+    let off = json_of(
+        glo()
+            .args([
+                "episode",
+                "--json",
+                "--guard",
+                "off",
+                "--policy",
+                "heuristic",
+            ])
+            .args(["--dynamics", "mild", "--set", "dynamics.seed=4"])
+            .args(SCENARIO)
+            .output()
+            .unwrap(),
+        "glo episode",
+    );
+    assert_eq!(off["arrived"], 0, "{off}");
 }
 
 #[test]

@@ -153,7 +153,7 @@ def mission(binaries, tmp_path_factory):
             "--record", bag)
     wall = time.time() - t0
     trace = d / "trace.jsonl"
-    e = glo("episode", *SCENARIO, "--policy", "heuristic", "--json", "--trace", trace)
+    e = glo("episode", *SCENARIO, "--guard", "on", "--policy", "heuristic", "--json", "--trace", trace)
     lines = trace.read_text().splitlines()
     return {
         "bag": bag,

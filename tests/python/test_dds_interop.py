@@ -160,7 +160,7 @@ def test_cyclone_watches_a_mission(binaries, cyclone, tmp_path):
     domain = 150
     trace_file = tmp_path / "trace.jsonl"
     ep = subprocess.run(
-        [binaries["glo"], "episode", "--policy", "heuristic", *SCENARIO, "--trace", trace_file, "--json"],
+        [binaries["glo"], "episode", "--guard", "on", "--policy", "heuristic", *SCENARIO, "--trace", trace_file, "--json"],
         cwd=ROOT, capture_output=True, text=True, env=node_env(), timeout=60,
     )
     assert ep.returncode == 0, ep.stderr
@@ -449,7 +449,7 @@ def test_mavros_names_by_remapping(binaries, cyclone, tmp_path):
         " '/uav{uav}/setpoint:=/uav{uav}/mavros/setpoint_position/local']\n"
     )
     ep = subprocess.run(
-        [binaries["glo"], "episode", "--policy", "heuristic", *SCENARIO, "--json"],
+        [binaries["glo"], "episode", "--guard", "on", "--policy", "heuristic", *SCENARIO, "--json"],
         cwd=ROOT, capture_output=True, text=True, env=node_env(), timeout=60,
     )
     assert ep.returncode == 0, ep.stderr

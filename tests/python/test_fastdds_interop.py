@@ -46,7 +46,7 @@ def fastdds(tmp_path):
 def episode_trace(tmp_path, scenario):
     """`glo episode --trace` of the heuristic on ``scenario``: (summary, header, per-step trace)."""
     trace_file = tmp_path / "trace.jsonl"
-    ep = subprocess.run([BIN / "glo", "episode", "--policy", "heuristic", *scenario, "--trace", trace_file, "--json"],
+    ep = subprocess.run([BIN / "glo", "episode", "--guard", "on", "--policy", "heuristic", *scenario, "--trace", trace_file, "--json"],
                         cwd=ROOT, capture_output=True, text=True, env=node_env(), timeout=60)
     assert ep.returncode == 0, ep.stderr
     lines = trace_file.read_text().splitlines()

@@ -34,6 +34,8 @@ pub struct StepView {
     pub uav_of_ed: Vec<i32>,
     /// EDs connected to each UAV.
     pub connected: Vec<usize>,
+    /// Whether the return guard flew each UAV this step (empty when unknown, as in a bag).
+    pub returning: Vec<bool>,
 }
 
 /// A mission to plot.
@@ -124,6 +126,7 @@ impl MissionView {
                 positions: s.uav.iter().map(|u| [u.x, u.y]).collect(),
                 connected: s.uav.iter().map(|u| u.associated.len()).collect(),
                 uav_of_ed,
+                returning: s.uav.iter().map(|u| u.returning).collect(),
             });
         }
         if steps.is_empty() {
@@ -285,6 +288,7 @@ impl MissionView {
                 positions,
                 uav_of_ed,
                 connected: conn,
+                returning: Vec::new(),
             });
         }
         if steps.is_empty() {
@@ -449,10 +453,35 @@ fn trajectories(m: &MissionView, root: &DrawingArea<BitMapBackend, Shift>) -> Dr
         if let Some(f) = &m.final_positions {
             path.push((f[u][0], f[u][1]));
         }
+        // Where it ended, and how far from the CS (issue 25: arrived or a few metres late).
+        let cs = m.scenario.uav.cs;
+        let end = path.last().copied().unwrap_or((cs[0], cs[1]));
+        let d_cs = (end.0 - cs[0]).hypot(end.1 - cs[1]);
+        let home = if d_cs <= m.scenario.uav.arrival_radius_m {
+            "home"
+        } else {
+            "not home"
+        };
         chart
             .draw_series(LineSeries::new(path.clone(), c.stroke_width(2)))?
-            .label(format!("UAV {u}"))
+            .label(format!("UAV {u}: ended {d_cs:.1} m from the CS ({home})"))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        // The steps the return guard flew, drawn over the path in black.
+        let guarded: Vec<usize> = (0..m.steps.len())
+            .filter(|&k| m.steps[k].returning.get(u).copied().unwrap_or(false))
+            .collect();
+        if let (Some(&first), Some(&last)) = (guarded.first(), guarded.last()) {
+            let seg: Vec<(f64, f64)> = path[first..(last + 2).min(path.len())].to_vec();
+            chart
+                .draw_series(LineSeries::new(seg, BLACK.stroke_width(4)))?
+                .label(format!(
+                    "UAV {u}: return guard ({} steps from step {first})",
+                    guarded.len()
+                ))
+                .legend(|(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(4))
+                });
+        }
         if let (Some(first), Some(last)) = (path.first(), path.last()) {
             chart.draw_series([
                 TriangleMarker::new(*first, 9, c.filled()),

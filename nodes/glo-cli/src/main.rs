@@ -424,6 +424,18 @@ fn mean_summary(s: &[EpisodeSummary]) -> EpisodeSummary {
         outside_area: (avg(&|x| x.outside_area as f64)).round() as u64,
         arrived: (avg(&|x| x.arrived as f64)).round() as usize,
         steps: s.first().map_or(0, |x| x.steps),
+        final_d_cs_m: (0..per_uav)
+            .map(|u| avg(&|x| x.final_d_cs_m.get(u).copied().unwrap_or(f64::NAN)))
+            .collect(),
+        // An arrival step has no mean over episodes that did not all arrive: one episode's own,
+        // else per episode only (--json's per_episode).
+        arrival_step: match s {
+            [one] => one.arrival_step.clone(),
+            _ => Vec::new(),
+        },
+        guard_steps: (0..per_uav)
+            .map(|u| avg(&|x| x.guard_steps.get(u).copied().unwrap_or(0) as f64).round() as u64)
+            .collect(),
     }
 }
 
@@ -465,6 +477,30 @@ pub(crate) fn print_table(policy: &str, model: &Model, episodes: usize, s: &Epis
         (
             "arrived at CS",
             format!("{} / {}", s.arrived, model.n_uavs()),
+        ),
+        (
+            "  distance to CS at end, per UAV (m)",
+            s.final_d_cs_m
+                .iter()
+                .map(|d| format!("{d:.1}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+        ),
+        (
+            "  arrival step, per UAV",
+            s.arrival_step
+                .iter()
+                .map(|a| a.map_or("-".to_string(), |t| t.to_string()))
+                .collect::<Vec<_>>()
+                .join(", "),
+        ),
+        (
+            "return guard steps, per UAV",
+            s.guard_steps
+                .iter()
+                .map(|g| g.to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
         ),
         ("steps", s.steps.to_string()),
     ];

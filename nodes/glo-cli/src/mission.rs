@@ -191,7 +191,21 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         PolicyArg::Onnx(p) => PolicyArg::Onnx(absolute(&p)?),
         b => b,
     };
-    let sc = args.scenario.load_for(&policy)?;
+    // The mission's scenario: the return guard on unless told off, and with stand-in vehicles
+    // their dynamics, so that every node (the gateways' time slack and guard, the sim) knows
+    // how its vehicles fly (reading 18).
+    let mut scenario_args = args.scenario.clone();
+    scenario_args
+        .guard
+        .get_or_insert(glo_nodes::config::OnOff::On);
+    let closed_loop_asked = args.vehicle.is_some() || args.px4_dds;
+    if closed_loop_asked && scenario_args.dynamics.is_none() {
+        scenario_args.dynamics = Some(args.vehicle_dynamics.clone());
+        scenario_args
+            .sets
+            .insert(0, format!("dynamics.seed={}", args.vehicle_seed));
+    }
+    let sc = scenario_args.load_for(&policy)?;
     let model = Model::new(sc.clone())?;
     let policy_name = match &policy {
         PolicyArg::Onnx(p) => glo_policy::ModelCard::read(&glo_policy::card_path(p))?.name,

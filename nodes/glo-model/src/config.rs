@@ -26,6 +26,50 @@ pub struct Scenario {
     pub observation: ObservationCfg,
     pub reward: RewardCfg,
     pub ablation: AblationCfg,
+    /// How the vehicles fly their moves (reading 18): `ideal` (the default) is the paper's
+    /// kinematics, bit for bit; `multicopter` flies each move as a position setpoint through
+    /// `dynamics::Multicopter` (lag, speed and acceleration bounds, wind, gusts, noise).
+    pub dynamics: crate::dynamics::DynamicsCfg,
+    /// Robust training (reading 18): per-episode randomised vehicle dynamics.
+    pub robust: RobustCfg,
+}
+
+/// Domain randomisation of the vehicle dynamics (reading 18). When on, every episode draws
+/// its fleet's dynamics (one vehicle type per episode, each UAV its own noise) from these
+/// ranges instead of `[dynamics]`; uniform within each range. The defaults cover the `mild`
+/// (lag 0.3 s, 8 m/s², 0.5 m) and `rough` (lag 1 s, 4 m/s², 2 m, wind 3.6 m/s, gust 1.5 m/s)
+/// presets with room on both sides.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobustCfg {
+    /// Draw each episode's dynamics from the ranges below (off: `[dynamics]` as given).
+    pub randomize_dynamics: bool,
+    /// Share of episodes whose vehicles are ideal (the rest fly as multicopters).
+    pub p_ideal: f64,
+    /// First-order lag of the velocity response, s: [low, high].
+    pub lag_s: [f64; 2],
+    /// Horizontal acceleration bound, m/s²: [low, high] (low > 0).
+    pub max_accel_mps2: [f64; 2],
+    /// Std dev of the reported position's noise per axis, m: [low, high].
+    pub position_noise_m: [f64; 2],
+    /// Steady wind speed, m/s: [low, high], from a uniform direction.
+    pub wind_mps: [f64; 2],
+    /// Gust std dev per axis, m/s: [low, high].
+    pub gust_mps: [f64; 2],
+}
+
+impl Default for RobustCfg {
+    fn default() -> Self {
+        RobustCfg {
+            randomize_dynamics: false,
+            p_ideal: 0.2,
+            lag_s: [0.0, 1.2],
+            max_accel_mps2: [3.0, 10.0],
+            position_noise_m: [0.0, 2.5],
+            wind_mps: [0.0, 4.0],
+            gust_mps: [0.0, 2.0],
+        }
+    }
 }
 
 /// Target area (eqs. 4-5).
@@ -371,6 +415,8 @@ impl Default for Scenario {
             observation: ObservationCfg::default(),
             reward: RewardCfg::default(),
             ablation: AblationCfg::default(),
+            dynamics: crate::dynamics::DynamicsCfg::default(),
+            robust: RobustCfg::default(),
         }
     }
 }
@@ -666,6 +712,41 @@ impl Scenario {
                 "observation.ed_map_cell_m",
                 format!("must be a finite number > 0 (got {})", o.ed_map_cell_m),
             ));
+        }
+        self.dynamics.validate().map_err(|e| match e {
+            crate::dynamics::DynamicsError::Field { field, value, must } => ConfigError::invalid(
+                format!("dynamics.{field}"),
+                format!("must be {must} (got {value})"),
+            ),
+            other => ConfigError::invalid("dynamics", other.to_string()),
+        })?;
+        let rb = &self.robust;
+        if !(rb.p_ideal.is_finite() && (0.0..=1.0).contains(&rb.p_ideal)) {
+            return Err(ConfigError::invalid(
+                "robust.p_ideal",
+                format!("must be in [0, 1] (got {})", rb.p_ideal),
+            ));
+        }
+        for (key, [lo, hi], min) in [
+            ("robust.lag_s", rb.lag_s, 0.0),
+            (
+                "robust.max_accel_mps2",
+                rb.max_accel_mps2,
+                f64::MIN_POSITIVE,
+            ),
+            ("robust.position_noise_m", rb.position_noise_m, 0.0),
+            ("robust.wind_mps", rb.wind_mps, 0.0),
+            ("robust.gust_mps", rb.gust_mps, 0.0),
+        ] {
+            if !(lo.is_finite() && hi.is_finite() && lo >= min && lo <= hi) {
+                return Err(ConfigError::invalid(
+                    key,
+                    format!(
+                        "must be [low, high], finite, low <= high, low {} 0 (got [{lo}, {hi}])",
+                        if min > 0.0 { ">" } else { ">=" }
+                    ),
+                ));
+            }
         }
         let r = &self.reward;
         for (key, v) in [

@@ -18,6 +18,7 @@ use crate::association::Ranking;
 use crate::association::{Associator, UNASSOCIATED};
 use crate::channel::{self, GainMatrix, LazyGains, PathLoss};
 use crate::config::{sf_index, tp_index, AssociationScheme, EeObjective, Scenario};
+use crate::dynamics::{self, DynamicsCfg, DynamicsKind, Multicopter};
 use crate::energy;
 use crate::error::{ConfigError, ModelError};
 use crate::lora::{LinkMetrics, LinkParams};
@@ -51,6 +52,25 @@ pub struct Model {
     /// How Algorithm 1 ranks the UAVs of an ED in the step (by distance where the channel
     /// makes the gain fall with it: `channel::gain_falls_with_distance`).
     pub ranking: Ranking,
+}
+
+/// The vehicle dynamics of episode `episode` of environment `env_index` (reading 18):
+/// `[dynamics]`, or under `robust.randomize_dynamics` a draw from `[robust]`'s ranges (stream
+/// `Purpose::Dynamics`). Episode 0 of environment 0 keeps `dynamics.seed` itself, so that
+/// `glo episode` flies the same gusts and noise as the stand-in vehicles of a mission with that
+/// seed; every other episode gets its own seed mixed from it.
+pub fn episode_dynamics(sc: &Scenario, env_index: u64, episode: u64) -> DynamicsCfg {
+    let base = &sc.dynamics;
+    let mut d = if sc.robust.randomize_dynamics {
+        let mut r = rng::stream(sc.seed, Purpose::Dynamics, env_index, episode, 0);
+        dynamics::randomized(&sc.robust, base, &mut r)
+    } else {
+        base.clone()
+    };
+    if (env_index, episode) != (0, 0) {
+        d.seed = rng::splitmix64(rng::splitmix64(base.seed ^ rng::splitmix64(env_index)) ^ episode);
+    }
+    d
 }
 
 /// ED positions: the configured ones, else uniform in the area from the scenario seed (reading 13).
@@ -118,7 +138,11 @@ impl Model {
         )?;
         let mobility = Mobility::new(sc);
         let starts = start_positions(sc);
-        let home = mobility.home_points(&starts, sc.uav.arrival_radius_m);
+        let noise = match sc.dynamics.kind {
+            crate::dynamics::DynamicsKind::Ideal => 0.0,
+            crate::dynamics::DynamicsKind::Multicopter => sc.dynamics.position_noise_m,
+        };
+        let home = mobility.home_points(&starts, sc.uav.arrival_radius_m, noise);
         Ok(Model {
             link: LinkParams::new(sc),
             mobility,
@@ -193,24 +217,137 @@ impl Model {
         t: usize,
         latched: &mut bool,
     ) -> Option<(usize, usize)> {
+        let ideal = DynamicsCfg::default();
+        match self.return_guard(u, pos, &Vector2::zeros(), t, &ideal, latched)? {
+            GuardMove::Move { direction, speed } => Some((direction, speed)),
+            GuardMove::Setpoint(_) => unreachable!("ideal vehicles get moves"),
+        }
+    }
+
+    /// Steps UAV `u` at `pos`, moving at `vel` (m/s), needs to reach the CS with vehicles of
+    /// `dynamics` (reading 18): ideal, the fastest feasible moves to its end point
+    /// (`Mobility::steps_to`); a multicopter, the predicted flight under the guard's setpoints
+    /// until it stays within `GUARD_ARRIVAL_FRACTION` of the arrival radius
+    /// (`dynamics::steps_to_arrive`; T + 1 when it cannot within T).
+    pub fn steps_home(
+        &self,
+        u: usize,
+        pos: &Vector2<f64>,
+        vel: &Vector2<f64>,
+        dynamics: &DynamicsCfg,
+    ) -> usize {
+        if dynamics.kind == DynamicsKind::Ideal {
+            return self.mobility.steps_to(pos, &self.home[u]);
+        }
+        let (home, cs) = (self.home[u], self.mobility.cs);
+        dynamics::steps_to_arrive(
+            dynamics,
+            [pos.x, pos.y],
+            [vel.x, vel.y],
+            [home.x, home.y],
+            [cs.x, cs.y],
+            GUARD_ARRIVAL_FRACTION * self.scenario.uav.arrival_radius_m,
+            self.scenario.dt(),
+            self.steps(),
+        )
+    }
+
+    /// The time slack of UAV `u` at `pos` moving at `vel` at step t, in steps (reading 17):
+    /// with ideal vehicles T - t - ceil(max(0, d_cs - arrival radius) / max step)
+    /// (`ObservationLayout::time_slack_steps`); with dynamics T - t - `steps_home` (reading 18).
+    pub fn time_slack_steps(
+        &self,
+        u: usize,
+        pos: &Vector2<f64>,
+        vel: &Vector2<f64>,
+        t: usize,
+        dynamics: &DynamicsCfg,
+    ) -> f64 {
+        if dynamics.kind == DynamicsKind::Ideal {
+            return self.obs.time_slack_steps(pos, t);
+        }
+        let need = self.steps_home(u, pos, vel, dynamics).min(self.steps());
+        self.steps() as f64 - t as f64 - need as f64
+    }
+
+    /// The return guard (Simplex-style, reading 18): once the steps left only just suffice
+    /// for UAV `u` at `pos`, moving at `vel`, to get home with vehicles of `dynamics`
+    /// (`steps_home` + `return_margin_steps`), and at every later step (`latched` is set), what
+    /// it flies instead of the policy: with ideal vehicles the best one-step move towards its
+    /// end point near the CS (the return-to-home failsafe), with dynamics the setpoint towards
+    /// its end point that flies the vehicle at the best speed it can brake from
+    /// (`dynamics::braking_setpoint`). `None` while the
+    /// policy flies or the guard is off (`mobility.return_to_home`).
+    pub fn return_guard(
+        &self,
+        u: usize,
+        pos: &Vector2<f64>,
+        vel: &Vector2<f64>,
+        t: usize,
+        dynamics: &DynamicsCfg,
+        latched: &mut bool,
+    ) -> Option<GuardMove> {
         let mob = &self.scenario.mobility;
         if !mob.return_to_home {
             return None;
         }
         let left = self.steps().saturating_sub(t);
-        let need = self.mobility.steps_to(pos, &self.home[u]);
-        if *latched || left <= need.saturating_add(mob.return_margin_steps) {
-            *latched = true;
-            Some(self.mobility.best_move(pos, &self.home[u]))
-        } else {
-            None
+        if !*latched {
+            let need = self.steps_home(u, pos, vel, dynamics);
+            *latched = left
+                <= need.saturating_add(guard_margin_steps(mob.return_margin_steps, need, dynamics));
         }
+        if !*latched {
+            return None;
+        }
+        Some(if dynamics.kind == DynamicsKind::Ideal {
+            let (d, s) = self.mobility.best_move(pos, &self.home[u]);
+            GuardMove::Move {
+                direction: d,
+                speed: s,
+            }
+        } else {
+            let sp = dynamics::braking_setpoint(
+                dynamics,
+                [pos.x, pos.y],
+                [vel.x, vel.y],
+                [self.home[u].x, self.home[u].y],
+            );
+            GuardMove::Setpoint(Vector2::new(sp[0], sp[1]))
+        })
     }
 
     /// Whether a UAV at `pos` is within the arrival radius of the CS (Xi_u, reading 12).
     pub fn arrived(&self, pos: &Vector2<f64>) -> bool {
         (pos - self.mobility.cs).norm() <= self.scenario.uav.arrival_radius_m
     }
+}
+
+/// Where the return guard ends the arrival test of its predicted flight: within this share of
+/// the arrival radius of the CS (the rest is room for position noise and overshoot).
+pub const GUARD_ARRIVAL_FRACTION: f64 = 0.8;
+
+/// The return guard's spare steps on top of a predicted need of `need` steps: the configured
+/// `return_margin_steps`, and with dynamics also GUARD_MARGIN_FRACTION of the need (the
+/// prediction knows neither the gusts nor the noise of the reports it starts from).
+pub fn guard_margin_steps(margin: usize, need: usize, dynamics: &DynamicsCfg) -> usize {
+    if dynamics.kind == DynamicsKind::Ideal {
+        margin
+    } else {
+        margin + (need as f64 * GUARD_MARGIN_FRACTION).ceil() as usize
+    }
+}
+
+/// The share of the predicted need the return guard adds as spare steps with dynamics.
+pub const GUARD_MARGIN_FRACTION: f64 = 0.15;
+
+/// What the return guard flies for a UAV (`Model::return_guard`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GuardMove {
+    /// Ideal vehicles: this move (direction and speed indices) of the action space.
+    Move { direction: usize, speed: usize },
+    /// Vehicles with dynamics: this position setpoint (the UAV's end point near the CS).
+    Setpoint(Vector2<f64>),
 }
 
 /// Everything one step produced, per UAV where it is a vector (buffers reused across steps).
@@ -303,6 +440,17 @@ pub struct EpisodeSummary {
     /// UAVs within the arrival radius of the CS at t = T.
     pub arrived: usize,
     pub steps: usize,
+    /// Each UAV's distance to the CS after the last step, m (issue 25: "arrived 0" from a
+    /// few metres late).
+    #[serde(default)]
+    pub final_d_cs_m: Vec<f64>,
+    /// Each UAV's arrival step: the step count from which it stayed within the arrival radius
+    /// to the end (`None`: not there at the last step).
+    #[serde(default)]
+    pub arrival_step: Vec<Option<usize>>,
+    /// Each UAV's steps flown by the return guard (or the return-to-home failsafe).
+    #[serde(default)]
+    pub guard_steps: Vec<u64>,
 }
 
 /// The value of one episode metric: a real number, or a count.
@@ -386,12 +534,18 @@ struct SummaryAcc {
     outside_area: u64,
     arrived: usize,
     steps: usize,
+    final_d_cs_m: Vec<f64>,
+    arrival_step: Vec<Option<usize>>,
+    guard_steps: Vec<u64>,
 }
 
 impl SummaryAcc {
     fn reset(&mut self, n_uavs: usize) {
         *self = SummaryAcc {
             associated_per_uav: vec![0.0; n_uavs],
+            final_d_cs_m: vec![0.0; n_uavs],
+            arrival_step: vec![None; n_uavs],
+            guard_steps: vec![0; n_uavs],
             ..Default::default()
         };
     }
@@ -411,6 +565,15 @@ impl SummaryAcc {
         self.collisions += m.collision.iter().filter(|&&c| c).count() as u64;
         self.outside_area += m.outside_area.iter().filter(|&&c| c).count() as u64;
         self.steps += 1;
+        for u in 0..m.arrived.len() {
+            self.final_d_cs_m[u] = m.d_cs_m[u];
+            self.arrival_step[u] = match (m.arrived[u], self.arrival_step[u]) {
+                (false, _) => None,
+                (true, None) => Some(self.steps),
+                (true, since) => since,
+            };
+            self.guard_steps[u] += u64::from(m.returning[u]);
+        }
         if m.done {
             self.arrived = m.arrived.iter().filter(|&&a| a).count();
         }
@@ -431,6 +594,9 @@ impl SummaryAcc {
             outside_area: self.outside_area,
             arrived: self.arrived,
             steps: self.steps,
+            final_d_cs_m: self.final_d_cs_m.clone(),
+            arrival_step: self.arrival_step.clone(),
+            guard_steps: self.guard_steps.clone(),
         }
     }
 }
@@ -467,6 +633,13 @@ pub struct Env {
     noise_rngs: Vec<ChaCha8Rng>,
     last: StepMetrics,
     acc: SummaryAcc,
+    /// The episode's vehicle dynamics (`[dynamics]`, or drawn under `[robust]`).
+    dynamics: DynamicsCfg,
+    /// The episode's vehicles when they have dynamics (`None`: the model's kinematics).
+    fleet: Option<Vec<Multicopter>>,
+    /// Each UAV's measured ground velocity over the last step, (q[t] - q[t-1]) / dt (zero at
+    /// t = 0): what the return guard and the time slack start from.
+    vel: Vec<Vector2<f64>>,
 }
 
 impl Env {
@@ -491,6 +664,9 @@ impl Env {
                 .collect(),
             last: StepMetrics::new(u, v),
             acc: SummaryAcc::default(),
+            dynamics: model.scenario.dynamics.clone(),
+            fleet: None,
+            vel: vec![Vector2::zeros(); u],
             model,
         };
         env.reset_to(0);
@@ -523,6 +699,23 @@ impl Env {
         }
         self.acc.reset(m.n_uavs());
         self.last.returning.iter_mut().for_each(|r| *r = false);
+        self.vel.iter_mut().for_each(|v| *v = Vector2::zeros());
+        self.dynamics = episode_dynamics(&m.scenario, self.env_index, episode);
+        self.fleet = (self.dynamics.kind != DynamicsKind::Ideal).then(|| {
+            m.starts
+                .iter()
+                .enumerate()
+                .map(|(k, p)| Multicopter::new(&self.dynamics, k as u64, [p.x, p.y]))
+                .collect()
+        });
+        // With dynamics q[0] is where the vehicles first report they are (their noise), as a
+        // flown mission's sim takes it from its vehicles.
+        if let Some(fleet) = &mut self.fleet {
+            for (u, v) in fleet.iter_mut().enumerate() {
+                let (p, _) = v.report();
+                self.pos[u] = Vector2::new(p[0], p[1]);
+            }
+        }
         self.update_channel();
     }
 
@@ -575,6 +768,10 @@ impl Env {
             last.speed_idx[u] = a.speed;
             last.sf_idx[u] = m.effective_sf(a.sf);
             last.tp_idx[u] = m.effective_tp(a.tp);
+        }
+        if self.fleet.is_some() {
+            self.fly_with_dynamics();
+            return Ok(&self.last);
         }
         // Return-to-home failsafe: replace the move once the remaining steps only just suffice.
         for u in 0..n {
@@ -665,6 +862,65 @@ impl Env {
         Ok(&self.last)
     }
 
+    /// The rest of `step` with vehicle dynamics (reading 18): the links of step t, then each
+    /// UAV's vehicle flies dt towards its move's end point as a position setpoint (the
+    /// gateways' setpoints; the return guard's end point when it flies), and the step is the
+    /// flown step (`step_flown`) at the positions the vehicles report: their noise and speed
+    /// are what the model sees, D_safe and the area are checks, not clamps.
+    fn fly_with_dynamics(&mut self) {
+        let m = Arc::clone(&self.model);
+        let dt = m.scenario.dt();
+        self.links_of_step();
+        let area = m.mobility.area;
+        let last = &mut self.last;
+        let fleet = self
+            .fleet
+            .as_mut()
+            .expect("fly_with_dynamics needs a fleet");
+        for (u, vehicle) in fleet.iter_mut().enumerate() {
+            let here = self.pos[u];
+            let guard = m.return_guard(
+                u,
+                &here,
+                &self.vel[u],
+                self.t,
+                &self.dynamics,
+                &mut last.returning[u],
+            );
+            let setpoint = match guard {
+                Some(GuardMove::Setpoint(p)) => p,
+                Some(GuardMove::Move { direction, speed }) => {
+                    last.direction_idx[u] = direction;
+                    last.speed_idx[u] = speed;
+                    m.mobility.setpoint(&here, direction, speed)
+                }
+                None => m
+                    .mobility
+                    .setpoint(&here, last.direction_idx[u], last.speed_idx[u]),
+            };
+            vehicle.fly([setpoint.x, setpoint.y], None, dt);
+            let (p, v) = vehicle.report();
+            let speed = v[0].hypot(v[1]);
+            self.pos[u] = Vector2::new(p[0], p[1]);
+            last.speed_mps[u] = speed;
+            last.p_prop_w[u] = crate::propulsion::power(&m.scenario.propulsion, speed);
+            last.collision[u] = false;
+            last.outside_area[u] =
+                !((0.0..=area[0]).contains(&p[0]) && (0.0..=area[1]).contains(&p[1]));
+        }
+        self.finish_step();
+    }
+
+    /// The episode's vehicle dynamics (`[dynamics]`, or this episode's draw under `[robust]`).
+    pub fn dynamics(&self) -> &DynamicsCfg {
+        &self.dynamics
+    }
+
+    /// Each UAV's measured ground velocity over the last step, m/s (zero at t = 0).
+    pub fn velocities(&self) -> &[Vector2<f64>] {
+        &self.vel
+    }
+
     /// Refuses a step with `got` inputs (`what`) for U UAVs, or after the episode's end.
     fn check_steppable(&self, what: &'static str, got: usize) -> Result<(), ModelError> {
         let n = self.model.n_uavs();
@@ -712,6 +968,15 @@ impl Env {
         self.t += 1;
         last.done = self.t == m.steps();
         let d_safe = m.scenario.uav.d_safe_m;
+        let vel_before = if m.scenario.reward.w_progress != 0.0 {
+            self.vel.clone()
+        } else {
+            Vec::new()
+        };
+        let dt = m.scenario.dt();
+        for u in 0..n {
+            self.vel[u] = (self.pos[u] - last.pos[u]) / dt;
+        }
         for u in 0..n {
             self.p_prop[u] = last.p_prop_w[u];
             let close = (0..n).any(|w| w != u && (self.pos[w] - self.pos[u]).norm() < d_safe);
@@ -737,13 +1002,15 @@ impl Env {
                 f64::INFINITY
             };
             let slack_deficit_steps = if rw.w_slack != 0.0 {
-                (margin - m.obs.time_slack_steps(&self.pos[u], self.t)).max(0.0)
+                (margin - m.time_slack_steps(u, &self.pos[u], &self.vel[u], self.t, &self.dynamics))
+                    .max(0.0)
             } else {
                 0.0
             };
             let urgent = rw.w_progress != 0.0
                 && m.obs.max_step_m > 0.0
-                && m.obs.time_slack_steps(&last.pos[u], last.t) < margin;
+                && m.time_slack_steps(u, &last.pos[u], &vel_before[u], last.t, &self.dynamics)
+                    < margin;
             let urgent_progress = if urgent {
                 let before = (last.pos[u] - m.mobility.cs).norm();
                 ((before - last.d_cs_m[u]) / m.obs.max_step_m).clamp(0.0, 1.0)
@@ -846,6 +1113,11 @@ impl Env {
                 eds,
                 Some(&mut self.noise_rngs[u]),
             );
+            if m.obs.time_slack && self.dynamics.kind != DynamicsKind::Ideal {
+                let slack =
+                    m.time_slack_steps(u, &self.pos[u], &self.vel[u], self.t, &self.dynamics);
+                m.obs.write_time_slack(chunk, slack);
+            }
         }
     }
 

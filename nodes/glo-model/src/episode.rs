@@ -33,6 +33,9 @@ pub struct TraceUav {
     pub rate_bps: f64,
     pub ed_power_w: f64,
     pub zeta: f64,
+    /// Whether the return guard (or the return-to-home failsafe) flew this step.
+    #[serde(default)]
+    pub returning: bool,
 }
 
 /// One step of a trace.
@@ -83,6 +86,7 @@ impl TraceStep {
                 rate_bps: s.links.rate_bps[u],
                 ed_power_w: s.links.ed_power_w[u],
                 zeta: s.links.zeta[u],
+                returning: s.returning[u],
             })
             .collect();
         TraceStep {

@@ -12,6 +12,7 @@ pub mod association;
 pub mod batch;
 pub mod channel;
 pub mod config;
+pub mod dynamics;
 pub mod energy;
 pub mod env;
 pub mod episode;
@@ -30,7 +31,8 @@ pub use action::{Action, ActionSpace};
 pub use batch::{BatchEnv, LayoutSchedule};
 pub use config::Scenario;
 pub use env::{
-    Env, EpisodeMetric, EpisodeSummary, FlownStep, MetricValue, Model, StepMetrics, EPISODE_METRICS,
+    Env, EpisodeMetric, EpisodeSummary, FlownStep, GuardMove, MetricValue, Model, StepMetrics,
+    EPISODE_METRICS,
 };
 pub use error::{ConfigError, ModelError};
 pub use policy::{AgentPolicy, BuiltinPolicy};

@@ -194,14 +194,18 @@ impl Mobility {
         }
     }
 
-    /// End points around the CS within the arrival radius, one per UAV: each ends on the side
-    /// it arrives from (the bearing of `approach[u]` seen from the CS), at 0.6 x the arrival
-    /// radius, and UAVs arriving from similar sides are spread across their approach so that
-    /// neighbouring end points are at least 2 D_safe apart (the CS itself for a single UAV).
+    /// End points around the CS within the arrival radius, one per UAV (the CS's landing slots,
+    /// reading 19): each ends on the side it arrives from (the bearing of `approach[u]` seen
+    /// from the CS), at 0.6 x the arrival radius, and UAVs arriving from similar sides are
+    /// spread across their approach so that neighbouring end points are at least
+    /// 2 D_safe + 4 `position_noise_m` apart (the reported positions of two vehicles hovering
+    /// there then come within D_safe about once in 10^4 reports), or as far apart as the circle
+    /// allows; the CS itself for a single UAV.
     pub fn home_points(
         &self,
         approach: &[Vector2<f64>],
         arrival_radius_m: f64,
+        position_noise_m: f64,
     ) -> Vec<Vector2<f64>> {
         let n = approach.len();
         let cs = self.cs;
@@ -210,7 +214,9 @@ impl Mobility {
         }
         let d_safe = self.d_safe_m;
         let r = (0.6 * arrival_radius_m).max(2.0 * d_safe);
-        let min_gap = 2.0 * ((d_safe / r).min(1.0)).asin() * 1.05;
+        let half_sep = d_safe + 2.0 * position_noise_m;
+        let min_gap =
+            (2.0 * ((half_sep / r).min(1.0)).asin() * 1.05).min(std::f64::consts::TAU / n as f64);
         let bearing = |p: &Vector2<f64>| {
             let d = p - cs;
             if d.norm() < 1e-9 {

@@ -141,6 +141,16 @@ impl ObservationLayout {
         self.steps as f64 - t as f64 - need
     }
 
+    /// Writes the time slack feature (v2, when on) of `slack_steps` steps into an observation:
+    /// slack / slack_scale_steps, clipped to [-1, 1]. (`write` fills it for ideal vehicles;
+    /// with dynamics the caller puts `Model::time_slack_steps` there.)
+    pub fn write_time_slack(&self, out: &mut [f32], slack_steps: f64) {
+        if self.time_slack {
+            let s = slack_steps / self.slack_scale_steps;
+            out[self.slack_offset()] = s.clamp(-1.0, 1.0) as f32;
+        }
+    }
+
     /// The named blocks, for model cards and for anyone decoding an observation.
     pub fn fields(&self) -> Vec<Field> {
         let f = |name: &str, offset, len, norm: &str| Field {
@@ -310,8 +320,7 @@ impl ObservationLayout {
             out[self.clock_offset()] = (self.steps.saturating_sub(t)) as f32 / self.steps as f32;
         }
         if self.time_slack {
-            let s = self.time_slack_steps(pos, t) / self.slack_scale_steps;
-            out[self.slack_offset()] = s.clamp(-1.0, 1.0) as f32;
+            self.write_time_slack(out, self.time_slack_steps(pos, t));
         }
         if self.cs_vector {
             let d = Vector2::new(self.cs[0], self.cs[1]) - pos;

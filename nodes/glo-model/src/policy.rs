@@ -210,7 +210,6 @@ impl HeuristicPlan {
             DistanceKind::Horizontal => r,
         };
         let v_max = model.mobility.max_feasible_speed_mps();
-        let step_len = v_max * model.mobility.dt_s;
         let half_cone = sc.mobility.cone_deg.to_radians() / 2.0;
         let total_s = sc.time.t_total_s;
         // For the time budget: the end points seen from the starts (the model's own).
@@ -263,12 +262,16 @@ impl HeuristicPlan {
             }
             hover.push(p);
         }
-        // End points on the side each UAV arrives from (its hover point): crossing paths near
-        // the CS are what would bring two UAVs within D_safe.
-        let home = model.mobility.home_points(&hover, sc.uav.arrival_radius_m);
-        for (p, h) in hover.iter().zip(&home) {
-            let back_steps = ((h - p).norm() / step_len.max(1e-9)).ceil() as usize;
-            leave_at.push(sc.time.steps.saturating_sub(back_steps + 8));
+        // The CS's landing slots (the model's end points, which the return guard flies to as
+        // well), and the return guard's rule for when to leave: the steps the vehicle needs
+        // from the hover point (at rest) with the scenario's dynamics, its margin, and 8 more.
+        let home = model.home.clone();
+        for (u, p) in hover.iter().enumerate() {
+            let need = model.steps_home(u, p, &Vector2::zeros(), &sc.dynamics);
+            let margin =
+                crate::env::guard_margin_steps(sc.mobility.return_margin_steps, need, &sc.dynamics)
+                    .max(8);
+            leave_at.push(sc.time.steps.saturating_sub(need.saturating_add(margin)));
         }
         HeuristicPlan {
             hover,

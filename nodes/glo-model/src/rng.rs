@@ -13,6 +13,7 @@ pub enum Purpose {
     Association = 2,
     ObservationNoise = 3,
     RandomPolicy = 4,
+    Dynamics = 5,
 }
 
 /// SplitMix64 finaliser: a well-mixed 64-bit hash step.

@@ -1046,6 +1046,9 @@ fn episode_metrics_name_their_fields() {
         outside_area: 12,
         arrived: 10,
         steps: 11,
+        final_d_cs_m: vec![13.5],
+        arrival_step: vec![Some(14)],
+        guard_steps: vec![15],
     };
     let table = toml::Table::try_from(&sum).expect("a summary serialises");
     let mut names: Vec<&str> = Vec::new();

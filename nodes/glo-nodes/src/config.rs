@@ -99,6 +99,26 @@ pub struct ScenarioArgs {
     /// `mission` (the reward that ranks the mission first, observation v2); see `glo scenario`.
     #[arg(long, value_name = "NAME")]
     pub preset: Option<String>,
+    /// How the vehicles fly their moves, in the model (the `[dynamics]` section, reading 18):
+    /// ideal (the paper's kinematics, the default), mild, rough (see `vehicle_node --help`),
+    /// or FILE.toml of dynamics keys. Applied before --set (so `--set dynamics.lag_s=0.5`
+    /// refines a preset); its seed is dynamics.seed.
+    #[arg(long, value_name = "PRESET|FILE.toml")]
+    pub dynamics: Option<String>,
+    /// The return guard (mobility.return_to_home): from each UAV's measured position and
+    /// velocity and its vehicle's limits it takes over when the steps left only just suffice
+    /// to reach the CS's landing slot, and flies it home. `glo mission` turns it on unless
+    /// told `off`; elsewhere (training, evaluations of the policy itself) the scenario's value
+    /// holds (off by default).
+    #[arg(long, value_name = "on|off")]
+    pub guard: Option<OnOff>,
+}
+
+/// `on` or `off`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnOff {
+    On,
+    Off,
 }
 
 /// The training scenario recorded in a policy's model card.
@@ -162,6 +182,13 @@ impl ScenarioArgs {
                     .iter()
                     .map(|k| k.to_string()),
             );
+        }
+        if let Some(arg) = &self.dynamics {
+            sc.dynamics = crate::cli::vehicle::dynamics(arg, sc.dynamics.seed)
+                .with_context(|| format!("--dynamics {arg}"))?;
+        }
+        if let Some(g) = self.guard {
+            sets.push(format!("mobility.return_to_home={}", g == OnOff::On));
         }
         sets.extend(self.sets.iter().cloned());
         if !sets.is_empty() {

@@ -284,6 +284,14 @@ impl Gateway {
         let u = self.uav;
         let pos = self.poses[&step];
         let cell = &self.cells[&step];
+        // The measured ground velocity over the last step, as the model's Env has it: the
+        // displacement since the previous step's pose over dt (zero at the first step or after
+        // a gap).
+        let dt = m.scenario.dt();
+        let vel = match self.last_acted {
+            Some(prev) if prev + 1 == step => (pos - self.last_pos) / dt,
+            _ => Vector2::zeros(),
+        };
         self.last_pos = pos;
         let eds = cell
             .positions
@@ -301,12 +309,28 @@ impl Gateway {
             &m.eds,
             Some(&mut self.noise),
         );
+        // The vehicle's dynamics (the scenario's: the gateway knows its vehicle) set the time
+        // slack and the return guard's timing (reading 18).
+        let dynamics = &m.scenario.dynamics;
+        if dynamics.kind != glo_model::dynamics::DynamicsKind::Ideal {
+            let slack = m.time_slack_steps(u, &pos, &vel, step as usize, dynamics);
+            m.obs.write_time_slack(&mut self.obs, slack);
+        }
         let action = self.agent.act(&self.obs);
         let (mut d, mut s) = (action.direction, action.speed);
-        if let Some((d2, s2)) = m.return_to_home_move(u, &pos, step as usize, &mut self.returning) {
-            (d, s) = (d2, s2);
+        let was_returning = self.returning;
+        let guard = m.return_guard(u, &pos, &vel, step as usize, dynamics, &mut self.returning);
+        if self.returning && !was_returning {
+            tracing::info!(uav = u, step, "return guard takes over: flying home");
         }
-        let setpoint = m.mobility.setpoint(&pos, d, s);
+        let setpoint = match guard {
+            Some(glo_model::GuardMove::Setpoint(p)) => p,
+            Some(glo_model::GuardMove::Move { direction, speed }) => {
+                (d, s) = (direction, speed);
+                m.mobility.setpoint(&pos, d, s)
+            }
+            None => m.mobility.setpoint(&pos, d, s),
+        };
         let delta = setpoint - pos;
         let yaw = if delta.norm() > 1e-9 {
             delta.y.atan2(delta.x)

@@ -12,7 +12,8 @@ pub mod associator;
 pub mod cli;
 pub mod companion;
 pub mod config;
-pub mod dynamics;
+/// The vehicle dynamics live in the model (one implementation for glo episode, glo_env and the stand-ins).
+pub use glo_model::dynamics;
 pub mod gateway;
 pub mod mavlink_link;
 pub mod px4;

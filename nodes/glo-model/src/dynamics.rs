@@ -1,4 +1,6 @@
-//! The stand-in vehicle's flight dynamics: pure (no I/O, no clocks), horizontal only.
+//! Vehicle dynamics (reading 18 of docs/READINGS.md): how a multicopter under position setpoints
+//! really flies. Pure (no I/O, no clocks), horizontal only. The model steps with it
+//! (`Scenario::dynamics`, `Env::step`), and so do the stand-in vehicles of glo-nodes.
 //!
 //! A stand-in PX4 vehicle receives position setpoints (map frame ENU, metres; altitude is held
 //! and not modelled) and reports its position and velocity. Two kinds:
@@ -13,7 +15,7 @@
 //! (`seed`, vehicle index), one for the gust and one for the position noise, so a report's noise
 //! does not depend on how the flight was split into `fly` calls.
 
-use glo_model::rng::splitmix64;
+use crate::rng::splitmix64;
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -73,6 +75,12 @@ pub struct DynamicsCfg {
     pub position_gain: f64,
     /// Steady wind, ENU m/s (default 0, 0).
     pub wind_mps: [f64; 2],
+    /// Time constant of the velocity loop's integrator, s (default 2; 0 = none): PX4's velocity
+    /// controller integrates its error on the EKF's ground velocity (MPC_XY_VEL_I_ACC), so a
+    /// steady wind leaves no offset once the integrator has learnt it, and only its changes
+    /// (gusts) push the vehicle. Without it (0) the vehicle sits wind / position_gain
+    /// downwind of its setpoint.
+    pub wind_rejection_s: f64,
     /// Std dev per axis of a gust added to the wind, an OU process with 2 s correlation, m/s.
     pub gust_mps: f64,
     /// Std dev per axis of the reported position's noise, m (the true state is not noisy).
@@ -93,6 +101,7 @@ impl Default for DynamicsCfg {
             lag_s: 0.3,
             position_gain: 1.0,
             wind_mps: [0.0, 0.0],
+            wind_rejection_s: 2.0,
             gust_mps: 0.0,
             position_noise_m: 0.0,
             seed: 0,
@@ -129,6 +138,7 @@ impl DynamicsCfg {
         }
         let non_negative = [
             ("lag_s", self.lag_s),
+            ("wind_rejection_s", self.wind_rejection_s),
             ("gust_mps", self.gust_mps),
             ("position_noise_m", self.position_noise_m),
         ];
@@ -248,7 +258,9 @@ pub struct Multicopter {
     pos: [f64; 2],
     /// Air-relative velocity (what the controller commands), ENU m/s.
     air_vel: [f64; 2],
-    /// Ground velocity over the last substep (air velocity + wind + gust), ENU m/s.
+    /// The velocity loop's integrator: the wind it has learnt to cancel, ENU m/s.
+    wind_est: [f64; 2],
+    /// Ground velocity over the last substep (air velocity + wind + gust - wind_est), ENU m/s.
     ground_vel: [f64; 2],
     /// Current gust, ENU m/s.
     gust: [f64; 2],
@@ -263,14 +275,23 @@ impl Multicopter {
     /// it (air velocity = -wind); the gust starts at zero. `cfg` should have passed
     /// `validate` (an invalid one gives meaningless, possibly NaN, states).
     pub fn new(cfg: &DynamicsCfg, k: u64, pos: [f64; 2]) -> Multicopter {
+        // At rest in a steady wind: the integrator has learnt it (when there is one), and the
+        // rest is held against by the commanded velocity.
+        let wind_est = match cfg.kind {
+            DynamicsKind::Multicopter if cfg.wind_rejection_s > 0.0 => cfg.wind_mps,
+            _ => [0.0, 0.0],
+        };
         let air_vel = match cfg.kind {
             DynamicsKind::Ideal => [0.0, 0.0],
-            DynamicsKind::Multicopter => [-cfg.wind_mps[0], -cfg.wind_mps[1]],
+            DynamicsKind::Multicopter => {
+                [wind_est[0] - cfg.wind_mps[0], wind_est[1] - cfg.wind_mps[1]]
+            }
         };
         Multicopter {
             cfg: cfg.clone(),
             pos,
             air_vel,
+            wind_est,
             ground_vel: [0.0, 0.0],
             gust: [0.0, 0.0],
             gust_rng: Normal::new(cfg.seed, STREAM_GUST, k),
@@ -287,7 +308,9 @@ impl Multicopter {
     ///   v_cmd = velocity_ff + position_gain (setpoint - pos), its norm clamped to max_speed;
     ///   the air-relative velocity v follows v_cmd with time constant lag_s (exact step:
     ///   dv = (v_cmd - v)(1 - exp(-h / lag_s))), |dv| clamped to max_accel h; the gust steps
-    ///   its OU process; ground velocity = v + wind + gust; pos += ground velocity h.
+    ///   its OU process; the integrator's wind estimate w_est follows wind + gust with time
+    ///   constant wind_rejection_s (exact step; none when 0); ground velocity = v + wind + gust
+    ///   - w_est; pos += ground velocity h.
     ///
     /// A `duration_s` that is not finite and > 0 does nothing. A non-finite setpoint holds the
     /// current position instead; a non-finite feed-forward counts as None.
@@ -353,9 +376,16 @@ impl Multicopter {
                 *g = a * *g + s * self.gust_rng.sample();
             }
         }
+        let wind = [c.wind_mps[0] + self.gust[0], c.wind_mps[1] + self.gust[1]];
+        if c.wind_rejection_s > 0.0 {
+            let b = -(-h / c.wind_rejection_s).exp_m1();
+            for k in 0..2 {
+                self.wind_est[k] += (wind[k] - self.wind_est[k]) * b;
+            }
+        }
         self.ground_vel = [
-            self.air_vel[0] + c.wind_mps[0] + self.gust[0],
-            self.air_vel[1] + c.wind_mps[1] + self.gust[1],
+            self.air_vel[0] + wind[0] - self.wind_est[0],
+            self.air_vel[1] + wind[1] - self.wind_est[1],
         ];
         self.pos = [
             self.pos[0] + self.ground_vel[0] * h,
@@ -387,6 +417,142 @@ impl Multicopter {
             self.pos[1] + sigma * self.noise_rng.sample(),
         ];
         (noisy, self.ground_vel)
+    }
+}
+
+/// Substep of the return predictor (`steps_to_arrive`), s: coarser than the flight's own
+/// 0.01 s (its error is far below one step of 0.5 s) so that the guard and the time slack
+/// cost a few microseconds a UAV.
+pub const PREDICTOR_SUBSTEP_S: f64 = 0.05;
+
+impl Multicopter {
+    /// A noise-free copy of a vehicle of `cfg` at `pos` with ground velocity `ground_vel`, in
+    /// the steady wind without gusts: what a planner that knows the vehicle's limits (not its
+    /// future gusts and noise) can predict.
+    pub fn predictor(cfg: &DynamicsCfg, pos: [f64; 2], ground_vel: [f64; 2]) -> Multicopter {
+        let cfg = DynamicsCfg {
+            gust_mps: 0.0,
+            position_noise_m: 0.0,
+            substep_s: cfg.substep_s.max(PREDICTOR_SUBSTEP_S),
+            ..cfg.clone()
+        };
+        let mut m = Multicopter::new(&cfg, 0, pos);
+        m.air_vel = [
+            ground_vel[0] - cfg.wind_mps[0] + m.wind_est[0],
+            ground_vel[1] - cfg.wind_mps[1] + m.wind_est[1],
+        ];
+        m.ground_vel = ground_vel;
+        m
+    }
+}
+
+/// The return guard's position setpoint for a vehicle of `cfg` at `pos`, moving at
+/// `ground_vel`, that flies home to `target` (reading 18): the point on the straight line to
+/// `target` at which the P position loop commands the braking speed
+/// v = min(max_speed, sqrt(2 a_b d')), a_b = half the acceleration bound and d' the distance
+/// left once the lag's travel (lag x speed) is taken off; never beyond `target`. A setpoint on
+/// `target` itself would have the loop command full speed until the last metres and overshoot
+/// by about v² / 2a (56 m from 30 m/s at 8 m/s²). An ideal vehicle gets `target`.
+pub fn braking_setpoint(
+    cfg: &DynamicsCfg,
+    pos: [f64; 2],
+    ground_vel: [f64; 2],
+    target: [f64; 2],
+) -> [f64; 2] {
+    let to = [target[0] - pos[0], target[1] - pos[1]];
+    let d = norm(to);
+    if cfg.kind == DynamicsKind::Ideal || d < 1e-9 {
+        return target;
+    }
+    let left = (d - cfg.lag_s * norm(ground_vel)).max(0.0);
+    let v = (2.0 * 0.5 * cfg.max_accel_mps2 * left)
+        .sqrt()
+        .min(cfg.max_speed_mps);
+    let ahead = (v / cfg.position_gain).min(d);
+    [pos[0] + to[0] / d * ahead, pos[1] + to[1] / d * ahead]
+}
+
+/// Steps of `dt_s` the vehicle settles in when it stays within `radius_m` of the goal.
+const SETTLE_STEPS: usize = 6;
+
+/// Steps of `dt_s` that a vehicle of `cfg` at `pos` moving at `ground_vel` needs to come home
+/// to `target` under the return guard's setpoints (`braking_setpoint`, one per step) and stay
+/// within `radius_m` of `goal` (`SETTLE_STEPS` steps, or until T), predicted noise-free in the
+/// mean wind (`Multicopter::predictor`); `max_steps` + 1 when it is not home within
+/// `max_steps`. An ideal vehicle lands on `target` in one step. (The return guard's and the time
+/// slack's "steps needed", reading 18.)
+#[allow(clippy::too_many_arguments)]
+pub fn steps_to_arrive(
+    cfg: &DynamicsCfg,
+    pos: [f64; 2],
+    ground_vel: [f64; 2],
+    target: [f64; 2],
+    goal: [f64; 2],
+    radius_m: f64,
+    dt_s: f64,
+    max_steps: usize,
+) -> usize {
+    let within = |p: [f64; 2]| norm([p[0] - goal[0], p[1] - goal[1]]) <= radius_m;
+    if cfg.kind == DynamicsKind::Ideal {
+        return if within(pos) {
+            0
+        } else if within(target) {
+            1
+        } else {
+            max_steps + 1
+        };
+    }
+    let mut v = Multicopter::predictor(cfg, pos, ground_vel);
+    let mut since = within(pos).then_some(0);
+    let mut k = 0;
+    while k < max_steps {
+        if let Some(s) = since {
+            if k - s >= SETTLE_STEPS {
+                break;
+            }
+        }
+        let sp = braking_setpoint(cfg, v.pos, v.ground_vel, target);
+        v.fly(sp, None, dt_s);
+        k += 1;
+        since = match (within(v.pos), since) {
+            (false, _) => None,
+            (true, None) => Some(k),
+            (true, s) => s,
+        };
+    }
+    since.unwrap_or(max_steps + 1)
+}
+
+/// The dynamics of one episode under domain randomisation (reading 18): with probability
+/// `r.p_ideal` ideal, else a multicopter whose lag, acceleration bound, position noise, wind
+/// (speed uniform in its range, direction uniform) and gust are each uniform in `r`'s ranges;
+/// the other fields (speed bound, gain, substep) and the seed are `base`'s.
+pub fn randomized(
+    r: &crate::config::RobustCfg,
+    base: &DynamicsCfg,
+    rng: &mut impl rand::Rng,
+) -> DynamicsCfg {
+    let mut uniform = |[lo, hi]: [f64; 2]| lo + (hi - lo) * rng.gen::<f64>();
+    if uniform([0.0, 1.0]) < r.p_ideal {
+        return DynamicsCfg {
+            kind: DynamicsKind::Ideal,
+            ..base.clone()
+        };
+    }
+    let lag_s = uniform(r.lag_s);
+    let max_accel_mps2 = uniform(r.max_accel_mps2);
+    let position_noise_m = uniform(r.position_noise_m);
+    let wind = uniform(r.wind_mps);
+    let bearing = uniform([0.0, std::f64::consts::TAU]);
+    let gust_mps = uniform(r.gust_mps);
+    DynamicsCfg {
+        kind: DynamicsKind::Multicopter,
+        lag_s,
+        max_accel_mps2,
+        position_noise_m,
+        wind_mps: [wind * bearing.cos(), wind * bearing.sin()],
+        gust_mps,
+        ..base.clone()
     }
 }
 
@@ -503,6 +669,7 @@ mod tests {
         let cfg = DynamicsCfg {
             wind_mps: w,
             position_gain: gain,
+            wind_rejection_s: 0.0,
             ..multicopter()
         };
         let setpoint = [0.0, 20.0];
@@ -519,6 +686,38 @@ mod tests {
         let cos = (off[0] * w[0] + off[1] * w[1]) / (got * norm(w));
         assert!(cos > 0.999, "offset {off:?} not along the wind {w:?}");
         assert!(norm(v.velocity()) < 0.05);
+    }
+
+    #[test]
+    fn the_velocity_integrator_rejects_a_steady_wind_and_a_wind_change_decays() {
+        // Integrator on: at rest in the wind it holds, and after a minute at a setpoint it sits
+        // on it (offset < 1 cm), as PX4's velocity loop does.
+        let w = [3.0, -2.0];
+        let cfg = DynamicsCfg {
+            wind_mps: w,
+            ..multicopter()
+        };
+        let mut v = Multicopter::new(&cfg, 0, [0.0, 0.0]);
+        v.fly([0.0, 0.0], None, 1.0);
+        assert!(dist(v.position(), [0.0, 0.0]) < 1e-9, "{:?}", v.position());
+        v.fly([0.0, 20.0], None, 60.0);
+        assert!(dist(v.position(), [0.0, 20.0]) < 0.01, "{:?}", v.position());
+        // A vehicle whose integrator starts unaware (as after a wind change of w) is pushed
+        // downwind first, then comes back: the push decays with the integrator.
+        let mut fresh = Multicopter::new(&cfg, 0, [0.0, 0.0]);
+        fresh.wind_est = [0.0, 0.0];
+        fresh.air_vel = [0.0, 0.0];
+        fresh.fly([0.0, 0.0], None, 2.0);
+        let pushed = dist(fresh.position(), [0.0, 0.0]);
+        assert!(pushed > 1.0, "pushed {pushed} m");
+        let along = fresh.position()[0] * w[0] + fresh.position()[1] * w[1];
+        assert!(along > 0.0, "downwind");
+        fresh.fly([0.0, 0.0], None, 60.0);
+        assert!(
+            dist(fresh.position(), [0.0, 0.0]) < 0.05,
+            "{:?}",
+            fresh.position()
+        );
     }
 
     #[test]
@@ -765,15 +964,11 @@ mod tests {
     #[test]
     fn rough_preset_still_flies_to_its_setpoint() {
         // Lag 1 s, 4 m/s², wind and gust: after a minute hovering 200 m away it is within a few
-        // metres of the downwind point w / gain = (3, -2) (|w| = 3.6 m, plus gust wander).
+        // metres of it: the integrator cancels the steady wind, the gust (1.5 m/s, 2 s) wanders.
         let cfg = DynamicsCfg::preset("rough", 5).unwrap();
         let mut v = Multicopter::new(&cfg, 0, [0.0, 0.0]);
         v.fly([200.0, 0.0], None, 60.0);
-        assert!(
-            dist(v.position(), [203.0, -2.0]) < 5.0,
-            "{:?}",
-            v.position()
-        );
+        assert!(dist(v.position(), [200.0, 0.0]) < 5.0, "{:?}", v.position());
     }
 
     #[test]
