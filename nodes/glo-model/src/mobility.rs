@@ -196,7 +196,9 @@ impl Mobility {
 
     /// End points around the CS within the arrival radius, one per UAV (the CS's landing slots,
     /// reading 19): each ends on the side it arrives from (the bearing of `approach[u]` seen
-    /// from the CS), at 0.6 x the arrival radius, and UAVs arriving from similar sides are
+    /// from the CS), at 0.6 x the arrival radius (closer when the reports are noisy: at most the
+    /// radius less 3 sqrt(2) `position_noise_m` and 2 m, at least 2 D_safe), and UAVs arriving
+    /// from similar sides are
     /// spread across their approach so that neighbouring end points are at least
     /// 2 D_safe + 4 `position_noise_m` apart (the reported positions of two vehicles hovering
     /// there then come within D_safe about once in 10^4 reports), or as far apart as the circle
@@ -213,7 +215,11 @@ impl Mobility {
             return vec![cs; n];
         }
         let d_safe = self.d_safe_m;
-        let r = (0.6 * arrival_radius_m).max(2.0 * d_safe);
+        // Noisy reports land anywhere within about 3 sqrt(2) sigma of the slot: keep that (and
+        // 2 m of gust wander) inside the arrival radius.
+        let r = (0.6 * arrival_radius_m)
+            .min(arrival_radius_m - 3.0 * std::f64::consts::SQRT_2 * position_noise_m - 2.0)
+            .max(2.0 * d_safe);
         let half_sep = d_safe + 2.0 * position_noise_m;
         let min_gap =
             (2.0 * ((half_sep / r).min(1.0)).asin() * 1.05).min(std::f64::consts::TAU / n as f64);

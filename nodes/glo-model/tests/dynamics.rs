@@ -62,6 +62,11 @@ fn a_step_with_dynamics_is_the_flown_step_of_its_vehicles() {
             .enumerate()
             .map(|(k, p)| Multicopter::new(&cfg, k as u64, [p.x, p.y]))
             .collect();
+        // q[0] is each vehicle's first report (its first noise draw), in both environments.
+        for (v, q) in vehicles.iter_mut().zip(b.positions()) {
+            let (p, _) = v.report();
+            assert_eq!(Vector2::new(p[0], p[1]), *q);
+        }
         let mut agents = builtin_agents(BuiltinPolicy::Random, &m, 0);
         let n = m.n_uavs();
         let d = m.obs.dim();
@@ -96,8 +101,6 @@ fn a_step_with_dynamics_is_the_flown_step_of_its_vehicles() {
             assert_eq!(ma.reward, mb.reward, "{preset} t {}", ma.t);
             assert_eq!(ma.collision, mb.collision);
             assert_eq!(ma.outside_area, mb.outside_area);
-            // The moves are not the model's: the vehicle lags behind the setpoint.
-            let _ = dt;
         }
         assert_eq!(a.summary().ee_mbit_per_j, b.summary().ee_mbit_per_j);
         assert_eq!(a.summary().final_d_cs_m, b.summary().final_d_cs_m);
