@@ -200,7 +200,8 @@ def test_every_learner_trains_exports_and_flies_as_it_was_evaluated(name, tmp_pa
         # Over DDS: the gateway nodes fly the exported policy (GRU with factorised heads, or a
         # feed-forward flat-Q network) and the mission equals the episode.
         seed = cfg.eval_seeds[0]
-        m = subprocess.run([str(GLO), "mission", "--policy", str(onnx), "--seed", str(seed), "--json"],
+        # The evaluation is of the policy itself: the mission's return guard (on by default) off.
+        m = subprocess.run([str(GLO), "mission", "--policy", str(onnx), "--seed", str(seed), "--json", "--guard", "off"],
                            capture_output=True, text=True, timeout=300)
         assert m.returncode == 0, m.stderr[-3000:]
         got, want = json.loads(m.stdout), card["evaluation"]["per_seed"][str(seed)]
