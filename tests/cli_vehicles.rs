@@ -121,22 +121,25 @@ fn a_mission_flown_by_mild_px4_vehicles_equals_the_episode_with_those_dynamics()
             "4",
         ],
     );
-    let e = json_of(
-        glo()
-            .args([
-                "episode",
-                "--json",
-                "--guard",
-                "on",
-                "--policy",
-                "heuristic",
-            ])
-            .args(["--dynamics", "mild", "--set", "dynamics.seed=4"])
-            .args(SCENARIO)
-            .output()
-            .unwrap(),
-        "glo episode",
-    );
+    let mild_episode = |guard: &str| {
+        json_of(
+            glo()
+                .args([
+                    "episode",
+                    "--json",
+                    "--guard",
+                    guard,
+                    "--policy",
+                    "heuristic",
+                ])
+                .args(["--dynamics", "mild", "--set", "dynamics.seed=4"])
+                .args(SCENARIO)
+                .output()
+                .unwrap(),
+            "glo episode",
+        )
+    };
+    let e = mild_episode("on");
     assert_equals_episode_within(&m, &e, 1e-4);
     assert_eq!(m["arrived"], 2, "{m}");
     let (dm, de) = (&m["final_d_cs_m"], &e["final_d_cs_m"]);
@@ -156,22 +159,7 @@ fn a_mission_flown_by_mild_px4_vehicles_equals_the_episode_with_those_dynamics()
             .all(|g| g.as_u64().unwrap() > 0),
         "{e}"
     );
-    let off = json_of(
-        glo()
-            .args([
-                "episode",
-                "--json",
-                "--guard",
-                "off",
-                "--policy",
-                "heuristic",
-            ])
-            .args(["--dynamics", "mild", "--set", "dynamics.seed=4"])
-            .args(SCENARIO)
-            .output()
-            .unwrap(),
-        "glo episode",
-    );
+    let off = mild_episode("off");
     assert_eq!(off["arrived"], 0, "{off}");
 }
 

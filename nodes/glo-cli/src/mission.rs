@@ -191,6 +191,13 @@ pub fn mission(args: MissionArgs) -> Result<()> {
         PolicyArg::Onnx(p) => PolicyArg::Onnx(absolute(&p)?),
         b => b,
     };
+    let closed_loop = match (args.vehicle.as_deref(), args.px4_dds) {
+        (None, false) => None,
+        (Some("px4-dds"), _) | (None, true) => Some("px4-dds"),
+        (Some("mavlink"), false) => Some("mavlink"),
+        (Some("mavlink"), true) => bail!("--vehicle mavlink and --px4-dds: choose one"),
+        (Some(other), _) => bail!("--vehicle `{other}`: use mavlink or px4-dds"),
+    };
     // The mission's scenario: the return guard on unless told off, and with stand-in vehicles
     // their dynamics, so that every node (the gateways' time slack and guard, the sim) knows
     // how its vehicles fly (reading 18).
@@ -198,8 +205,7 @@ pub fn mission(args: MissionArgs) -> Result<()> {
     scenario_args
         .guard
         .get_or_insert(glo_nodes::config::OnOff::On);
-    let closed_loop_asked = args.vehicle.is_some() || args.px4_dds;
-    if closed_loop_asked && scenario_args.dynamics.is_none() {
+    if closed_loop.is_some() && scenario_args.dynamics.is_none() {
         scenario_args.dynamics = Some(args.vehicle_dynamics.clone());
         scenario_args
             .sets
@@ -240,13 +246,6 @@ pub fn mission(args: MissionArgs) -> Result<()> {
     let mission = args
         .mission_id
         .unwrap_or_else(glo_ros::mission::MissionId::random);
-    let closed_loop = match (args.vehicle.as_deref(), args.px4_dds) {
-        (None, false) => None,
-        (Some("px4-dds"), _) | (None, true) => Some("px4-dds"),
-        (Some("mavlink"), false) => Some("mavlink"),
-        (Some("mavlink"), true) => bail!("--vehicle mavlink and --px4-dds: choose one"),
-        (Some(other), _) => bail!("--vehicle `{other}`: use mavlink or px4-dds"),
-    };
     if closed_loop.is_some() {
         // Checked here, so that a bad preset or file fails before any node starts.
         glo_nodes::cli::vehicle::dynamics(&args.vehicle_dynamics, args.vehicle_seed)?;

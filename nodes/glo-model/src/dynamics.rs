@@ -157,6 +157,15 @@ impl DynamicsCfg {
         Ok(())
     }
 
+    /// Std dev per axis of the reported position's noise, m: `position_noise_m` for a
+    /// multicopter, 0 for an ideal vehicle (which reports its true position).
+    pub fn reported_noise_m(&self) -> f64 {
+        match self.kind {
+            DynamicsKind::Ideal => 0.0,
+            DynamicsKind::Multicopter => self.position_noise_m,
+        }
+    }
+
     /// The named presets of the mismatch benchmark: `ideal`, `mild` and `rough` (see `PRESETS`).
     ///
     /// - `ideal`: the default (ideal kinematics);
@@ -408,8 +417,8 @@ impl Multicopter {
     /// The noise is N(0, position_noise_m²) per axis for a multicopter; an ideal vehicle
     /// reports its true position.
     pub fn report(&mut self) -> ([f64; 2], [f64; 2]) {
-        let sigma = self.cfg.position_noise_m;
-        if self.cfg.kind == DynamicsKind::Ideal || sigma <= 0.0 {
+        let sigma = self.cfg.reported_noise_m();
+        if sigma <= 0.0 {
             return (self.pos, self.ground_vel);
         }
         let noisy = [

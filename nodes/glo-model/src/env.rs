@@ -138,11 +138,11 @@ impl Model {
         )?;
         let mobility = Mobility::new(sc);
         let starts = start_positions(sc);
-        let noise = match sc.dynamics.kind {
-            crate::dynamics::DynamicsKind::Ideal => 0.0,
-            crate::dynamics::DynamicsKind::Multicopter => sc.dynamics.position_noise_m,
-        };
-        let home = mobility.home_points(&starts, sc.uav.arrival_radius_m, noise);
+        let home = mobility.home_points(
+            &starts,
+            sc.uav.arrival_radius_m,
+            sc.dynamics.reported_noise_m(),
+        );
         Ok(Model {
             link: LinkParams::new(sc),
             mobility,
@@ -640,6 +640,10 @@ pub struct Env {
     /// Each UAV's measured ground velocity over the last step, (q[t] - q[t-1]) / dt (zero at
     /// t = 0): what the return guard and the time slack start from.
     vel: Vec<Vector2<f64>>,
+    /// Each UAV's time slack at (q[t], t) (`Model::time_slack_steps`), and at the step before:
+    /// computed once a step when something reads it (the observation, the slack rewards).
+    slack: Vec<f64>,
+    slack_before: Vec<f64>,
 }
 
 impl Env {
@@ -667,6 +671,8 @@ impl Env {
             dynamics: model.scenario.dynamics.clone(),
             fleet: None,
             vel: vec![Vector2::zeros(); u],
+            slack: vec![0.0; u],
+            slack_before: vec![0.0; u],
             model,
         };
         env.reset_to(0);
@@ -716,7 +722,22 @@ impl Env {
                 self.pos[u] = Vector2::new(p[0], p[1]);
             }
         }
+        self.refresh_slack();
         self.update_channel();
+    }
+
+    /// Each UAV's time slack at (q[t], t) into `slack`, when the observation or a reward reads
+    /// it (with dynamics each one is a predicted flight home, `dynamics::steps_to_arrive`).
+    fn refresh_slack(&mut self) {
+        let m = &*self.model;
+        let rw = &m.scenario.reward;
+        if !(m.obs.time_slack || rw.w_slack != 0.0 || rw.w_progress != 0.0) {
+            return;
+        }
+        for u in 0..m.n_uavs() {
+            self.slack[u] =
+                m.time_slack_steps(u, &self.pos[u], &self.vel[u], self.t, &self.dynamics);
+        }
     }
 
     /// G[t] and A[t] at the current positions (eqs. 8-10 and the gain matrix of Sec. VI-A,
@@ -968,15 +989,13 @@ impl Env {
         self.t += 1;
         last.done = self.t == m.steps();
         let d_safe = m.scenario.uav.d_safe_m;
-        let vel_before = if m.scenario.reward.w_progress != 0.0 {
-            self.vel.clone()
-        } else {
-            Vec::new()
-        };
         let dt = m.scenario.dt();
         for u in 0..n {
             self.vel[u] = (self.pos[u] - last.pos[u]) / dt;
         }
+        std::mem::swap(&mut self.slack, &mut self.slack_before);
+        self.refresh_slack();
+        let last = &mut self.last;
         for u in 0..n {
             self.p_prop[u] = last.p_prop_w[u];
             let close = (0..n).any(|w| w != u && (self.pos[w] - self.pos[u]).norm() < d_safe);
@@ -1002,15 +1021,12 @@ impl Env {
                 f64::INFINITY
             };
             let slack_deficit_steps = if rw.w_slack != 0.0 {
-                (margin - m.time_slack_steps(u, &self.pos[u], &self.vel[u], self.t, &self.dynamics))
-                    .max(0.0)
+                (margin - self.slack[u]).max(0.0)
             } else {
                 0.0
             };
-            let urgent = rw.w_progress != 0.0
-                && m.obs.max_step_m > 0.0
-                && m.time_slack_steps(u, &last.pos[u], &vel_before[u], last.t, &self.dynamics)
-                    < margin;
+            let urgent =
+                rw.w_progress != 0.0 && m.obs.max_step_m > 0.0 && self.slack_before[u] < margin;
             let urgent_progress = if urgent {
                 let before = (last.pos[u] - m.mobility.cs).norm();
                 ((before - last.d_cs_m[u]) / m.obs.max_step_m).clamp(0.0, 1.0)
@@ -1113,10 +1129,8 @@ impl Env {
                 eds,
                 Some(&mut self.noise_rngs[u]),
             );
-            if m.obs.time_slack && self.dynamics.kind != DynamicsKind::Ideal {
-                let slack =
-                    m.time_slack_steps(u, &self.pos[u], &self.vel[u], self.t, &self.dynamics);
-                m.obs.write_time_slack(chunk, slack);
+            if self.dynamics.kind != DynamicsKind::Ideal {
+                m.obs.write_time_slack(chunk, self.slack[u]);
             }
         }
     }

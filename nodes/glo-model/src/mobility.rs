@@ -198,8 +198,7 @@ impl Mobility {
     /// reading 19): each ends on the side it arrives from (the bearing of `approach[u]` seen
     /// from the CS), at 0.6 x the arrival radius (closer when the reports are noisy: at most the
     /// radius less 3 sqrt(2) `position_noise_m` and 2 m, at least 2 D_safe), and UAVs arriving
-    /// from similar sides are
-    /// spread across their approach so that neighbouring end points are at least
+    /// from similar sides are spread across their approach so that neighbouring end points are at least
     /// 2 D_safe + 4 `position_noise_m` apart (the reported positions of two vehicles hovering
     /// there then come within D_safe about once in 10^4 reports), or as far apart as the circle
     /// allows; the CS itself for a single UAV.
