@@ -78,10 +78,6 @@ def by_step(peer, topic: str) -> dict[int, dict]:
     return out
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "known defect, open (issue 28): with three Fast DDS readers started before the mission, the /metrics "
-    "reader got 0 of 400 samples in 4 of 10 runs on an idle machine (end of session 2026-12-22), though it "
-    "matched the sim's writer at 0.15 s; alone it gets 400 of 400 (6 of 6)"))
 def test_fastdds_reads_a_lock_step_mission_equal_to_the_episode_and_a_wrong_type_matches_nothing(fastdds, tmp_path):
     domain = 160
     episode, header, trace = episode_trace(tmp_path, SCENARIO)
