@@ -90,11 +90,6 @@ pub struct MissionArgs {
     /// rough (see `vehicle_node --help`), or FILE.toml.
     #[arg(long, value_name = "PRESET|FILE.toml", default_value = "ideal")]
     vehicle_dynamics: String,
-    /// The gateways send each move's velocity as feed-forward with the setpoint (MAVLink
-    /// type_mask 2496; TrajectorySetpoint.velocity), which a vehicle with dynamics tracks
-    /// better.
-    #[arg(long)]
-    velocity_feed_forward: bool,
     /// Seed of the stand-in vehicles' wind gusts and position noise.
     #[arg(long, value_name = "S", default_value_t = 0)]
     vehicle_seed: u64,
@@ -332,7 +327,6 @@ pub fn mission(args: MissionArgs) -> Result<()> {
             autopilot: gateway_mavlink.as_ref().map(|_| "px4".to_string()),
             mavlink: gateway_mavlink,
             px4_dds: Some(closed_loop == Some("px4-dds")),
-            velocity_feed_forward: Some(args.velocity_feed_forward),
         },
         vehicle: vehicle_file,
     };

@@ -89,6 +89,13 @@ pub struct DynamicsCfg {
     pub seed: u64,
     /// Integration step, s (default 0.01, at most 0.1).
     pub substep_s: f64,
+    /// The flown step sends each of the policy's moves as a position setpoint with its velocity
+    /// (the move's displacement / dt) as feed-forward, as a PX4 TrajectorySetpoint with position
+    /// and velocity or a MAVLink SET_POSITION_TARGET_LOCAL_NED with type_mask 2496 does (default
+    /// true). Without it the P position loop commands gain x (one move, at most 15 m) = 15 m/s,
+    /// half of S_max, whatever speed the policy chose. The return guard's braking setpoints carry
+    /// none (they are meant for the position loop alone). Unused by an ideal vehicle.
+    pub velocity_feed_forward: bool,
 }
 
 impl Default for DynamicsCfg {
@@ -106,6 +113,7 @@ impl Default for DynamicsCfg {
             position_noise_m: 0.0,
             seed: 0,
             substep_s: 0.01,
+            velocity_feed_forward: true,
         }
     }
 }

@@ -317,6 +317,40 @@ impl Model {
         })
     }
 
+    /// The flown step's command to the vehicle at `pos` for the move (`direction`, `speed`) the
+    /// policy chose, given what the return guard decided (`return_guard`, reading 18): the
+    /// guard's braking setpoint, else the move's end point (eqs. 1-5; the guard's own move where
+    /// it chose one) with the move's velocity as feed-forward when the dynamics send it. Returns
+    /// the command and the move (direction, speed) it flies. The one rule the model's flown step
+    /// and the gateway share.
+    pub fn flown_command(
+        &self,
+        pos: &Vector2<f64>,
+        dynamics: &DynamicsCfg,
+        guard: Option<GuardMove>,
+        direction: usize,
+        speed: usize,
+    ) -> (FlownCommand, (usize, usize)) {
+        let (direction, speed) = match guard {
+            Some(GuardMove::Setpoint(p)) => {
+                let cmd = FlownCommand {
+                    setpoint: p,
+                    velocity_ff: None,
+                };
+                return (cmd, (direction, speed));
+            }
+            Some(GuardMove::Move { direction, speed }) => (direction, speed),
+            None => (direction, speed),
+        };
+        let setpoint = self.mobility.setpoint(pos, direction, speed);
+        let ff = dynamics.velocity_feed_forward && dynamics.kind != DynamicsKind::Ideal;
+        let cmd = FlownCommand {
+            setpoint,
+            velocity_ff: ff.then(|| (setpoint - pos) / self.scenario.dt()),
+        };
+        (cmd, (direction, speed))
+    }
+
     /// Whether a UAV at `pos` is within the arrival radius of the CS (Xi_u, reading 12).
     pub fn arrived(&self, pos: &Vector2<f64>) -> bool {
         (pos - self.mobility.cs).norm() <= self.scenario.uav.arrival_radius_m
@@ -348,6 +382,15 @@ pub enum GuardMove {
     Move { direction: usize, speed: usize },
     /// Vehicles with dynamics: this position setpoint (the UAV's end point near the CS).
     Setpoint(Vector2<f64>),
+}
+
+/// What the flown step sends a vehicle for one step (`Model::flown_command`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlownCommand {
+    /// The position setpoint, ENU m.
+    pub setpoint: Vector2<f64>,
+    /// The velocity feed-forward, ENU m/s (None: the position loop alone).
+    pub velocity_ff: Option<Vector2<f64>>,
 }
 
 /// Everything one step produced, per UAV where it is a vector (buffers reused across steps).
@@ -908,18 +951,20 @@ impl Env {
                 &self.dynamics,
                 &mut last.returning[u],
             );
-            let setpoint = match guard {
-                Some(GuardMove::Setpoint(p)) => p,
-                Some(GuardMove::Move { direction, speed }) => {
-                    last.direction_idx[u] = direction;
-                    last.speed_idx[u] = speed;
-                    m.mobility.setpoint(&here, direction, speed)
-                }
-                None => m
-                    .mobility
-                    .setpoint(&here, last.direction_idx[u], last.speed_idx[u]),
-            };
-            vehicle.fly([setpoint.x, setpoint.y], None, dt);
+            let (cmd, (direction, speed)) = m.flown_command(
+                &here,
+                &self.dynamics,
+                guard,
+                last.direction_idx[u],
+                last.speed_idx[u],
+            );
+            last.direction_idx[u] = direction;
+            last.speed_idx[u] = speed;
+            vehicle.fly(
+                [cmd.setpoint.x, cmd.setpoint.y],
+                cmd.velocity_ff.map(|v| [v.x, v.y]),
+                dt,
+            );
             let (p, v) = vehicle.report();
             let speed = v[0].hypot(v[1]);
             self.pos[u] = Vector2::new(p[0], p[1]);

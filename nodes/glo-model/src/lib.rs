@@ -31,8 +31,8 @@ pub use action::{Action, ActionSpace};
 pub use batch::{BatchEnv, LayoutSchedule};
 pub use config::Scenario;
 pub use env::{
-    Env, EpisodeMetric, EpisodeSummary, FlownStep, GuardMove, MetricValue, Model, StepMetrics,
-    EPISODE_METRICS,
+    Env, EpisodeMetric, EpisodeSummary, FlownCommand, FlownStep, GuardMove, MetricValue, Model,
+    StepMetrics, EPISODE_METRICS,
 };
 pub use error::{ConfigError, ModelError};
 pub use policy::{AgentPolicy, BuiltinPolicy};

@@ -43,16 +43,18 @@ impl AgentPolicy for Hover {
 
 /// A step with dynamics is the flown step at the positions its vehicles report: a second
 /// environment driven by `step_flown` with independently flown `Multicopter`s (each flying dt
-/// towards the move's end point from the reported position, as a gateway commands it) ends every
+/// towards the move's end point from the reported position, as a gateway commands it, with the
+/// move's displacement / dt as velocity feed-forward unless the scenario turns it off) ends every
 /// step in the same state, bit for bit.
 #[test]
 fn a_step_with_dynamics_is_the_flown_step_of_its_vehicles() {
-    for preset in ["mild", "rough"] {
-        let sc = scenario(
+    for (preset, ff) in [("mild", true), ("rough", true), ("mild", false)] {
+        let mut sc = scenario(
             &sets(&["uav.count=3", "ed.count=40", "seed=5", "time.steps=80"]),
             preset,
             11,
         );
+        sc.dynamics.velocity_feed_forward = ff;
         let m = Arc::new(Model::new(sc).unwrap());
         let (mut a, mut b) = (Env::new(Arc::clone(&m), 0), Env::new(Arc::clone(&m), 0));
         let cfg = m.scenario.dynamics.clone();
@@ -83,7 +85,8 @@ fn a_step_with_dynamics_is_the_flown_step_of_its_vehicles() {
                     let sp =
                         m.mobility
                             .setpoint(&before[u], actions[u].direction, actions[u].speed);
-                    vehicles[u].fly([sp.x, sp.y], None, dt);
+                    let v = ff.then(|| [(sp.x - before[u].x) / dt, (sp.y - before[u].y) / dt]);
+                    vehicles[u].fly([sp.x, sp.y], v, dt);
                     let (p, v) = vehicles[u].report();
                     FlownStep {
                         pos: Vector2::new(p[0], p[1]),

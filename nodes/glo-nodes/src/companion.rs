@@ -54,8 +54,6 @@ pub struct CompanionConfig {
     pub key: Option<[u8; 32]>,
     /// ArduPilot: take-off altitude, m.
     pub takeoff_alt_m: f64,
-    /// Stream the velocity of the move as feed-forward (type_mask 2496) instead of 2552.
-    pub velocity_feed_forward: bool,
 }
 
 /// Where the handshake stands.
@@ -379,11 +377,7 @@ fn worker(
             let msg = position_target(
                 sp.enu,
                 sp.yaw,
-                if cfg.velocity_feed_forward {
-                    sp.velocity
-                } else {
-                    None
-                },
+                sp.velocity,
                 cfg.origin,
                 sp.time_boot_ms,
                 (cfg.system_id, 1),

@@ -249,8 +249,6 @@ pub struct GatewayFile {
     pub autopilot: Option<String>,
     /// Command PX4 over uXRCE-DDS (px4_msgs) instead of, or besides, MAVLink.
     pub px4_dds: Option<bool>,
-    /// Send the move's velocity as feed-forward with each setpoint.
-    pub velocity_feed_forward: Option<bool>,
 }
 
 /// The config file's `[vehicle]` table: the stand-in autopilots of `vehicle_node`.

@@ -73,6 +73,9 @@ pub struct Command {
     pub step: u32,
     /// The end point of the chosen move, map frame.
     pub setpoint: Vector2<f64>,
+    /// The velocity feed-forward sent with the setpoint to an autopilot, ENU m/s (None: the
+    /// position loop alone); the model's rule (`Model::flown_command`).
+    pub velocity_ff: Option<Vector2<f64>>,
     /// Heading of the move (ENU yaw, radians).
     pub yaw: f64,
     pub spreading_factor: u8,
@@ -317,20 +320,14 @@ impl Gateway {
             m.obs.write_time_slack(&mut self.obs, slack);
         }
         let action = self.agent.act(&self.obs);
-        let (mut d, mut s) = (action.direction, action.speed);
         let was_returning = self.returning;
         let guard = m.return_guard(u, &pos, &vel, step as usize, dynamics, &mut self.returning);
         if self.returning && !was_returning {
             tracing::info!(uav = u, step, "return guard takes over: flying home");
         }
-        let setpoint = match guard {
-            Some(glo_model::GuardMove::Setpoint(p)) => p,
-            Some(glo_model::GuardMove::Move { direction, speed }) => {
-                (d, s) = (direction, speed);
-                m.mobility.setpoint(&pos, d, s)
-            }
-            None => m.mobility.setpoint(&pos, d, s),
-        };
+        let (flown, (d, _)) =
+            m.flown_command(&pos, dynamics, guard, action.direction, action.speed);
+        let setpoint = flown.setpoint;
         let delta = setpoint - pos;
         let yaw = if delta.norm() > 1e-9 {
             delta.y.atan2(delta.x)
@@ -341,6 +338,7 @@ impl Gateway {
         Command {
             step,
             setpoint,
+            velocity_ff: flown.velocity_ff,
             yaw,
             spreading_factor: lora.spreading_factors[m.effective_sf(action.sf)],
             tx_power_dbm: lora.tp_dbm[m.effective_tp(action.tp)],
@@ -398,8 +396,6 @@ pub struct AutopilotLink {
 pub struct Px4Options {
     /// The PX4 client's namespace ("" for none).
     pub namespace: String,
-    /// Send the move's velocity as feed-forward.
-    pub velocity_feed_forward: bool,
 }
 
 /// Runs gateway `uav` on `node` until SIGINT/SIGTERM; with `link`, every setpoint also goes to
@@ -581,21 +577,21 @@ pub async fn run(
         }
         while let Some(c) = gw.poll() {
             let t = c.step as usize;
-            // The move's velocity, the feed-forward of the autopilot links.
-            let v = (c.setpoint - gw.last_position()) / dt;
+            // The feed-forward of the autopilot links, as the model's flown step sends it.
+            let ff = c.velocity_ff.map(|v| [v.x, v.y, 0.0]);
             if let Some(l) = &link {
                 l.companion.set_setpoint(
                     [c.setpoint.x, c.setpoint.y, h],
                     c.yaw,
-                    Some([v.x, v.y, 0.0]),
+                    ff,
                     (t as f64 * dt * 1000.0).round() as u32,
                 );
             }
-            if let (Some(l), Some(o)) = (&mut px4_link, &px4) {
+            if let Some(l) = &mut px4_link {
                 l.set_setpoint(
                     [c.setpoint.x, c.setpoint.y, h],
                     c.yaw,
-                    o.velocity_feed_forward.then_some([v.x, v.y, 0.0]),
+                    ff,
                     (t as f64 * dt * 1e6).round() as u64,
                 )
                 .await?;

@@ -77,10 +77,6 @@ pub(super) struct Cli {
     /// (the autopilot's LOCAL_POSITION_NED, closing the loop through the flight stack).
     #[arg(long, value_name = "dds|mavlink", default_value = "dds")]
     pose_source: String,
-    /// Send the move's velocity as feed-forward (type_mask 2496) with the position (also in
-    /// the TrajectorySetpoint with --px4-dds).
-    #[arg(long)]
-    velocity_feed_forward: bool,
     /// Command this UAV's PX4 over ROS 2 (uXRCE-DDS, px4_msgs of PX4 v1.16):
     /// OffboardControlMode (position) every 100 ms, TrajectorySetpoint (NED, yaw),
     /// VehicleCommand for OFFBOARD and arming (target system N + 1), and VehicleLocalPosition
@@ -181,8 +177,6 @@ pub(super) fn run(cli: Cli) -> Result<()> {
                     origin,
                     key,
                     takeoff_alt_m: model.scenario.uav.altitude_m,
-                    velocity_feed_forward: cli.velocity_feed_forward
-                        || r.file.gateway.velocity_feed_forward.unwrap_or(false),
                 })?,
                 pose_from_autopilot: cli.pose_source == "mavlink",
             })
@@ -195,8 +189,6 @@ pub(super) fn run(cli: Cli) -> Result<()> {
                 .px4_namespace
                 .clone()
                 .unwrap_or_else(|| glo_msgs::px4_msgs::sitl_namespace(cli.uav as u32)),
-            velocity_feed_forward: cli.velocity_feed_forward
-                || r.file.gateway.velocity_feed_forward.unwrap_or(false),
         });
     let topics = r.topics(model.steps())?;
     dds::run_node(
