@@ -291,3 +291,42 @@ fn a_scenario_file_and_overrides_merge_over_the_defaults() {
     assert_eq!(v["uavs"], 3);
     assert_eq!(v["eds"], 20);
 }
+
+/// Naming the dynamics (`--dynamics`) turns the per-episode randomisation off, which a robust
+/// policy's card carries from training (here a scenario file), so an evaluation flies exactly
+/// those dynamics; `--set` still wins.
+#[test]
+fn naming_the_dynamics_turns_the_randomisation_off() {
+    let file = tmp("robust.toml");
+    std::fs::write(&file, "[robust]\nrandomize_dynamics = true\n").unwrap();
+    let scenario = |extra: &[&str]| -> toml::Table {
+        let out = glo()
+            .args(["scenario", "--scenario", file.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap().parse().unwrap()
+    };
+    let randomized = |t: &toml::Table| t["robust"]["randomize_dynamics"].as_bool();
+    assert_eq!(randomized(&scenario(&[])), Some(true));
+    let mild = scenario(&["--dynamics", "mild"]);
+    assert_eq!(randomized(&mild), Some(false));
+    assert_eq!(mild["dynamics"]["kind"].as_str(), Some("multicopter"));
+    assert_eq!(mild["dynamics"]["lag_s"].as_float(), Some(0.3));
+    assert_eq!(
+        mild["dynamics"]["velocity_feed_forward"].as_bool(),
+        Some(true)
+    );
+    let again = scenario(&[
+        "--dynamics",
+        "mild",
+        "--set",
+        "robust.randomize_dynamics=true",
+    ]);
+    assert_eq!(randomized(&again), Some(true));
+}

@@ -102,7 +102,9 @@ pub struct ScenarioArgs {
     /// How the vehicles fly their moves, in the model (the `[dynamics]` section, reading 18):
     /// ideal (the paper's kinematics, the default), mild, rough (see `vehicle_node --help`),
     /// or FILE.toml of dynamics keys. Applied before --set (so `--set dynamics.lag_s=0.5`
-    /// refines a preset); its seed is dynamics.seed.
+    /// refines a preset); its seed is dynamics.seed. Naming the dynamics also turns the
+    /// per-episode randomisation off (robust.randomize_dynamics = false, which a robust
+    /// policy's card carries from its training), so the episodes fly exactly these.
     #[arg(long, value_name = "PRESET|FILE.toml")]
     pub dynamics: Option<String>,
     /// The return guard (mobility.return_to_home): from each UAV's measured position and
@@ -186,6 +188,7 @@ impl ScenarioArgs {
         if let Some(arg) = &self.dynamics {
             sc.dynamics = crate::cli::vehicle::dynamics(arg, sc.dynamics.seed)
                 .with_context(|| format!("--dynamics {arg}"))?;
+            sets.push("robust.randomize_dynamics=false".to_string());
         }
         if let Some(g) = self.guard {
             sets.push(format!("mobility.return_to_home={}", g == OnOff::On));
