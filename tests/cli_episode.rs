@@ -250,27 +250,27 @@ fn bad_input_is_refused_with_the_key_named() {
     );
 }
 
-#[test]
-fn a_scenario_file_and_overrides_merge_over_the_defaults() {
-    let file = tmp("good.toml");
-    std::fs::write(&file, "seed = 41\n[uav]\ncount = 3\n[ed]\ncount = 20\n").unwrap();
-    let out = glo()
-        .args([
-            "scenario",
-            "--scenario",
-            file.to_str().unwrap(),
-            "--set",
-            "lora.interference=same_gateway",
-        ])
-        .output()
-        .unwrap();
+/// `glo scenario ARGS`: the merged scenario it prints (fails the test on an error).
+fn scenario_toml(args: &[&str]) -> toml::Table {
+    let out = glo().arg("scenario").args(args).output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let text = String::from_utf8(out.stdout).unwrap();
-    let t: toml::Table = text.parse().unwrap();
+    String::from_utf8(out.stdout).unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_scenario_file_and_overrides_merge_over_the_defaults() {
+    let file = tmp("good.toml");
+    std::fs::write(&file, "seed = 41\n[uav]\ncount = 3\n[ed]\ncount = 20\n").unwrap();
+    let t = scenario_toml(&[
+        "--scenario",
+        file.to_str().unwrap(),
+        "--set",
+        "lora.interference=same_gateway",
+    ]);
     assert_eq!(t["seed"].as_integer(), Some(41));
     assert_eq!(t["uav"]["count"].as_integer(), Some(3));
     assert_eq!(t["ed"]["count"].as_integer(), Some(20));
@@ -299,19 +299,8 @@ fn a_scenario_file_and_overrides_merge_over_the_defaults() {
 fn naming_the_dynamics_turns_the_randomisation_off() {
     let file = tmp("robust.toml");
     std::fs::write(&file, "[robust]\nrandomize_dynamics = true\n").unwrap();
-    let scenario = |extra: &[&str]| -> toml::Table {
-        let out = glo()
-            .args(["scenario", "--scenario", file.to_str().unwrap()])
-            .args(extra)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8(out.stdout).unwrap().parse().unwrap()
-    };
+    let scenario =
+        |extra: &[&str]| scenario_toml(&[&["--scenario", file.to_str().unwrap()], extra].concat());
     let randomized = |t: &toml::Table| t["robust"]["randomize_dynamics"].as_bool();
     assert_eq!(randomized(&scenario(&[])), Some(true));
     let mild = scenario(&["--dynamics", "mild"]);
