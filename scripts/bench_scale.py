@@ -1,7 +1,7 @@
 """One step of the GLo model (default scenario) in numpy, and a benchmark of it against Rust.
 
 `NumpyStep` is an independent, vectorised numpy implementation of `glo_model::Env::step` for the
-default scenario (README, "Paper values and our readings"), written from the equations, not by
+default scenario (docs/READINGS.md, "Paper values and our readings"), written from the equations, not by
 calling `glo_env.model` (which calls Rust). Only the layouts come from the Rust side: the ED
 positions g_v and the UAV start positions q_u^init of `glo_env.make_scenario(seed, uavs, eds)`.
 One step t, as env.rs does it:

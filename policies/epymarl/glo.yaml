@@ -1,6 +1,6 @@
 # GLo's environment config for EPyMARL (uoe-agents/epymarl, commit cbc38c0): --env-config=glo.
 # Copy it to EPyMARL's src/config/envs/glo.yaml and register the environment in src/envs/__init__.py
-# (scripts/epymarl_check.sh does both in a copy of EPyMARL; see the README's EPyMARL section):
+# (scripts/epymarl_check.sh does both in a copy of EPyMARL; see docs/epymarl.md):
 #
 #   def glo_fn(**kwargs) -> MultiAgentEnv:
 #       from glo_env.epymarl import GloEpymarlEnv

@@ -1,6 +1,6 @@
 """glo_train: the learners of GLo on glo_env, exported to ONNX plus a model card.
 
-EPyMARL's split with CleanRL's one-file learners (README, "The learner package"):
+EPyMARL's split with CleanRL's one-file learners (docs/training.md, "The learner package"):
 
 - ``learners``: one file per learner (mappo, ippo, maa2c, coma, vdn, qmix) and the registry
   behind ``glo-train NAME``;

@@ -26,7 +26,7 @@ class BaseConfig:
     uavs: int = hp(2, "U, the number of UAVs (uav.count)")
     eds: int = hp(50, "V, the number of EDs (ed.count)")
     seed: int = hp(7, "training seed: torch, numpy and the training layouts (paper seeds: 7, 41, 233, 490, 688)")
-    preset: str = hp("mission", "reward/observation preset of the scenario: mission, paper, or none (README)")
+    preset: str = hp("mission", "reward/observation preset of the scenario: mission, paper, or none (docs/training.md)")
     sets: list[str] = hp([], "extra scenario overrides KEY=VALUE, applied after the preset")
     layouts: int = hp(0, "training ED layouts: 0 = a fresh layout per environment and episode; K = seeds seed..seed+K-1")
     # budget and rollouts

@@ -605,7 +605,7 @@ pub const ABLATIONS: &[(&str, &[&str])] = &[
 /// Named presets of the reward and the observation (reading 16, 17): `paper` is eq. 28 with
 /// the paper's weights and eq. 25's observation (sensing radius D_safe); `mission` is the
 /// reward designed to rank the mission above every degenerate behaviour, with observation v2
-/// (README, "The mission preset").
+/// (docs/training.md, "The mission preset").
 pub const PRESETS: &[(&str, &[&str])] = &[
     (
         "paper",

@@ -59,7 +59,7 @@ macro_rules! topic_table {
         suite { $($(#[$sdoc:meta])* $skey:ident: $sbase:literal, $sty:ty, $sqos:ident;)* }
         uav { $($(#[$udoc:meta])* $ukey:ident: $ubase:literal, $uty:ty, $uqos:ident;)* }
     ) => {
-        /// Every topic of the suite, in the README's order: the global and suite topics, then
+        /// Every topic of the suite, in the order of docs/node-suite.md's topic graph: the global and suite topics, then
         /// those of each UAV.
         pub const TABLE: &[Row] = &[
             $(Row { base: $gbase, scope: Scope::Global, ty: <$gty as SuiteMessage>::TYPE, qos: QosKind::$gqos },)*

@@ -19,7 +19,7 @@
 //! started again after its delay, with the same arguments, its stderr appended to the same
 //! log, and every exit is reported in the run's `respawns` (`Respawned`). The built-in suite
 //! respawns the gateways (the sim counts a lost gateway's steps and re-associates its EDs
-//! meanwhile; see the README's liveness section); a dead sim or association node stops the
+//! meanwhile; see docs/node-suite.md, "Liveness and gateway loss"); a dead sim or association node stops the
 //! suite. A node that has used up its retries stays down and the mission goes on without it.
 //! An instance that exits within `MIN_UPTIME` (2 s) of its start is not respawned: it failed to
 //! start (a policy its card refuses, a bad config), and the suite stops naming it.
