@@ -312,6 +312,11 @@ pub struct ObservationCfg {
     pub slack_scale_steps: f64,
     /// v2: append the unit vector towards the CS and d_cs over the area diagonal.
     pub cs_vector: bool,
+    /// v2 with cs_vector: the vector points to the UAV's own landing slot near the CS
+    /// (reading 19) instead of the CS, and the urgent-progress reward (w_progress) counts
+    /// progress towards the slot: two UAVs that each head for their slot do not push into one
+    /// point (default false, as every earlier policy saw it).
+    pub home_vector: bool,
     /// v2: append a map of ED counts in an N x N grid of cells centred on the UAV (counts over
     /// the quota; 0 switches it off). A deployment knows its ED layout in advance.
     pub ed_map_cells: usize,
@@ -545,6 +550,7 @@ impl Default for ObservationCfg {
             time_slack: true,
             slack_scale_steps: 50.0,
             cs_vector: true,
+            home_vector: false,
             ed_map_cells: 5,
             ed_map_cell_m: 200.0,
         }

@@ -489,6 +489,20 @@ pub fn braking_setpoint(
     [pos[0] + to[0] / d * ahead, pos[1] + to[1] / d * ahead]
 }
 
+/// The fastest move speed from which a vehicle of `cfg` that flies one more step of `dt_s` at
+/// it and then brakes (the lag's travel, then half the acceleration bound, as
+/// `braking_setpoint` assumes) still stops within `distance_m`: the positive root v of
+/// v (dt + lag) + v² / (2 a_b) = d. Unbounded for an ideal vehicle.
+pub fn stopping_speed(cfg: &DynamicsCfg, distance_m: f64, dt_s: f64) -> f64 {
+    if cfg.kind == DynamicsKind::Ideal {
+        return f64::INFINITY;
+    }
+    let a_b = 0.5 * cfg.max_accel_mps2;
+    let k = dt_s + cfg.lag_s;
+    let d = distance_m.max(0.0);
+    a_b * (-k + (k * k + 2.0 * d / a_b).sqrt())
+}
+
 /// Steps of `dt_s` the vehicle settles in when it stays within `radius_m` of the goal.
 const SETTLE_STEPS: usize = 6;
 

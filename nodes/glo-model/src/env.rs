@@ -1073,8 +1073,14 @@ impl Env {
             let urgent =
                 rw.w_progress != 0.0 && m.obs.max_step_m > 0.0 && self.slack_before[u] < margin;
             let urgent_progress = if urgent {
-                let before = (last.pos[u] - m.mobility.cs).norm();
-                ((before - last.d_cs_m[u]) / m.obs.max_step_m).clamp(0.0, 1.0)
+                // Towards the CS, or the UAV's landing slot when its observation points there.
+                let (before, after) = if m.obs.home_vector {
+                    let h = &m.home[u];
+                    ((last.pos[u] - h).norm(), (self.pos[u] - h).norm())
+                } else {
+                    ((last.pos[u] - m.mobility.cs).norm(), last.d_cs_m[u])
+                };
+                ((before - after) / m.obs.max_step_m).clamp(0.0, 1.0)
             } else {
                 0.0
             };
@@ -1177,6 +1183,7 @@ impl Env {
             if self.dynamics.kind != DynamicsKind::Ideal {
                 m.obs.write_time_slack(chunk, self.slack[u]);
             }
+            m.obs.write_home_vector(chunk, &self.pos[u], &m.home[u]);
         }
     }
 

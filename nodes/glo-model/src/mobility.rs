@@ -163,12 +163,23 @@ impl Mobility {
     /// The direction and speed indices whose move (eqs. 1-2, clipped to the area) ends closest
     /// to `target`; hovering when no move gets closer (ties: the slower move).
     pub fn best_move(&self, pos: &Vector2<f64>, target: &Vector2<f64>) -> (usize, usize) {
+        self.best_move_within(pos, target, f64::INFINITY)
+    }
+
+    /// `best_move` among the speeds of at most `max_speed_mps` (the cone's moves, eqs. 1-2):
+    /// the move that ends nearest `target` without flying faster than a vehicle can stop from.
+    pub fn best_move_within(
+        &self,
+        pos: &Vector2<f64>,
+        target: &Vector2<f64>,
+        max_speed_mps: f64,
+    ) -> (usize, usize) {
         let mid = self.directions_rad.len() / 2;
         let mut best = (mid, 0, (pos - target).norm());
         for (d, &theta) in self.directions_rad.iter().enumerate() {
             let h = heading(pos, &self.cs, theta);
             for (s, &speed) in self.speeds_mps.iter().enumerate().skip(1) {
-                if !self.feasible[s] {
+                if !self.feasible[s] || speed > max_speed_mps {
                     continue;
                 }
                 let next = clip_to_area(advance(pos, h, speed, self.dt_s), self.area);

@@ -53,6 +53,8 @@ pub struct ObservationLayout {
     pub time_slack: bool,
     pub slack_scale_steps: f64,
     pub cs_vector: bool,
+    /// The CS vector block points to the UAV's landing slot (`write_home_vector`).
+    pub home_vector: bool,
     pub ed_map_cells: usize,
     pub ed_map_cell_m: f64,
     /// Arrival radius of the CS and the longest feasible step (m), for the time slack.
@@ -71,6 +73,7 @@ impl ObservationLayout {
             time_slack: v2 && o.time_slack,
             slack_scale_steps: o.slack_scale_steps,
             cs_vector: v2 && o.cs_vector,
+            home_vector: v2 && o.cs_vector && o.home_vector,
             ed_map_cells: if v2 { o.ed_map_cells } else { 0 },
             ed_map_cell_m: o.ed_map_cell_m,
             arrival_radius_m: sc.uav.arrival_radius_m,
@@ -141,6 +144,29 @@ impl ObservationLayout {
         self.steps as f64 - t as f64 - need
     }
 
+    /// Rewrites the CS vector block of `out` towards the UAV's landing slot `home` (reading 19)
+    /// when the layout has `home_vector`; otherwise leaves `out` as it is.
+    pub fn write_home_vector(&self, out: &mut [f32], pos: &Vector2<f64>, home: &Vector2<f64>) {
+        if self.home_vector {
+            self.write_target_vector(out, pos, home);
+        }
+    }
+
+    /// The CS vector block towards `target`: the unit vector from `pos` and the distance over
+    /// the area diagonal ([0, 0, 0] on it).
+    fn write_target_vector(&self, out: &mut [f32], pos: &Vector2<f64>, target: &Vector2<f64>) {
+        let d = target - pos;
+        let n = d.norm();
+        let o = self.cs_vector_offset();
+        out[o] = 0.0;
+        out[o + 1] = 0.0;
+        if n > 1e-9 {
+            out[o] = (d.x / n) as f32;
+            out[o + 1] = (d.y / n) as f32;
+        }
+        out[o + 2] = (n / self.area[0].hypot(self.area[1])) as f32;
+    }
+
     /// Writes the time slack feature (v2, when on) of `slack_steps` steps into an observation:
     /// slack / slack_scale_steps, clipped to [-1, 1]. (`write` fills it for ideal vehicles;
     /// with dynamics the caller puts `Model::time_slack_steps` there.)
@@ -196,7 +222,14 @@ impl ObservationLayout {
                 "(T - t - ceil(max(0, d_cs - arrival_radius) / max_step)) / slack_scale_steps, clipped to [-1, 1]",
             ));
         }
-        if self.cs_vector {
+        if self.home_vector {
+            v.push(f(
+                "home_vector",
+                self.cs_vector_offset(),
+                3,
+                "[(x_h - x) / d_h, (y_h - y) / d_h, d_h / area diagonal] to the UAV's landing slot h ([0, 0, 0] on it)",
+            ));
+        } else if self.cs_vector {
             v.push(f(
                 "cs_vector",
                 self.cs_vector_offset(),
@@ -323,14 +356,7 @@ impl ObservationLayout {
             self.write_time_slack(out, self.time_slack_steps(pos, t));
         }
         if self.cs_vector {
-            let d = Vector2::new(self.cs[0], self.cs[1]) - pos;
-            let n = d.norm();
-            let o = self.cs_vector_offset();
-            if n > 1e-9 {
-                out[o] = (d.x / n) as f32;
-                out[o + 1] = (d.y / n) as f32;
-            }
-            out[o + 2] = (n / self.area[0].hypot(self.area[1])) as f32;
+            self.write_target_vector(out, pos, &Vector2::new(self.cs[0], self.cs[1]));
         }
         if self.ed_map_cells > 0 {
             self.write_ed_map(&mut out[self.ed_map_offset()..], pos, ed_layout);

@@ -297,6 +297,8 @@ pub struct HeuristicAgent {
     thresholds_db: Vec<f64>,
     tp_dbm: Vec<f64>,
     noise_dbm: f64,
+    /// The vehicle's dynamics, for the speed it can still stop from (reading 18).
+    dynamics: crate::dynamics::DynamicsCfg,
 }
 
 impl HeuristicAgent {
@@ -319,6 +321,7 @@ impl HeuristicAgent {
             thresholds_db: sc.lora.snr_threshold_db.clone(),
             tp_dbm: sc.lora.tp_dbm.clone(),
             noise_dbm: sc.channel.noise_dbm,
+            dynamics: sc.dynamics.clone(),
         }
     }
 
@@ -362,7 +365,15 @@ impl AgentPolicy for HeuristicAgent {
         } else {
             self.hover
         };
-        let (direction, speed) = self.mobility.best_move(&pos, &target);
+        // No faster than the vehicle can stop from before the target (with the flown step's
+        // velocity feed-forward a full-speed last move would overshoot by v² / 2a); any speed
+        // for an ideal vehicle.
+        let cap = crate::dynamics::stopping_speed(
+            &self.dynamics,
+            (target - pos).norm(),
+            self.mobility.dt_s,
+        );
+        let (direction, speed) = self.mobility.best_move_within(&pos, &target, cap);
         let (sf, tp) = self.lora(obs);
         self.t += 1;
         Action {

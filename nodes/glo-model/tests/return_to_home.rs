@@ -123,3 +123,54 @@ fn without_the_failsafe_the_policy_flies_every_move() {
     // Hovering at the start, nobody reaches the CS.
     assert_eq!(env.summary().arrived, 0);
 }
+
+/// `observation.home_vector` (reading 19): the CS vector block of each UAV's observation points
+/// to its own landing slot, worked out here from the positions and `Model::home`, and the two
+/// UAVs' slots differ; without it the block points to the CS. Nothing else in o_u changes.
+#[test]
+fn the_home_vector_points_each_uav_to_its_own_landing_slot() {
+    let base = [
+        "uav.count=2".to_string(),
+        "ed.count=30".to_string(),
+        "seed=3".to_string(),
+    ];
+    let with = model(
+        &[
+            base.to_vec(),
+            vec!["observation.home_vector=true".to_string()],
+        ]
+        .concat(),
+    );
+    let without = model(&base);
+    let (mut a, mut b) = (
+        Env::new(Arc::clone(&with), 0),
+        Env::new(Arc::clone(&without), 0),
+    );
+    let mut r = ChaCha8Rng::seed_from_u64(9);
+    let d = with.obs.dim();
+    assert_eq!(d, without.obs.dim());
+    let o = with.obs.cs_vector_offset();
+    let diagonal = 1000f64.hypot(1000.0);
+    assert!((with.home[0] - with.home[1]).norm() >= 2.0 * 3.0);
+    for _ in 0..50 {
+        let (oa, ob) = (a.observations(), b.observations());
+        for u in 0..2 {
+            let (ra, rb) = (&oa[u * d..(u + 1) * d], &ob[u * d..(u + 1) * d]);
+            let pos = a.positions()[u];
+            for (block, target) in [(ra, with.home[u]), (rb, with.mobility.cs)] {
+                let v = target - pos;
+                let n = v.norm();
+                let want = [(v.x / n) as f32, (v.y / n) as f32, (n / diagonal) as f32];
+                assert_eq!(&block[o..o + 3], &want, "UAV {u} at {pos:?}");
+            }
+            assert_eq!(ra[..o], rb[..o]);
+            assert_eq!(ra[o + 3..], rb[o + 3..]);
+        }
+        let actions: Vec<Action> = (0..2).map(|_| random_action(&with, &mut r)).collect();
+        a.step(&actions).unwrap();
+        b.step(&actions).unwrap();
+    }
+    let fields = with.obs.fields();
+    assert!(fields.iter().any(|f| f.name == "home_vector"));
+    assert!(!fields.iter().any(|f| f.name == "cs_vector"));
+}

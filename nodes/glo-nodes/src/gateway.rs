@@ -319,6 +319,7 @@ impl Gateway {
             let slack = m.time_slack_steps(u, &pos, &vel, step as usize, dynamics);
             m.obs.write_time_slack(&mut self.obs, slack);
         }
+        m.obs.write_home_vector(&mut self.obs, &pos, &m.home[u]);
         let action = self.agent.act(&self.obs);
         let was_returning = self.returning;
         let guard = m.return_guard(u, &pos, &vel, step as usize, dynamics, &mut self.returning);
