@@ -107,8 +107,9 @@ fn a_vehicle_with_dynamics_does_not_land_on_its_setpoints_and_the_mission_says_s
 /// Train-deploy parity with dynamics (issue 25): `glo episode --dynamics mild` flies, inside the
 /// model, the mission that stand-in PX4s with the same dynamics and seed fly over DDS: every
 /// figure agrees to the float32 rounding of PX4's setpoints (1e-4 relative; the vehicle's noise
-/// draws are the same), and with the return guard (on in missions) both UAVs are home, where
-/// without it none is (the heuristic's moves alone are too slow for a lagging vehicle).
+/// draws are the same), with the return guard (on in missions) both UAVs are home, and the
+/// sim's summary counts the steps the gateways' guards flew (their LoRa configurations say so)
+/// exactly as the episode does; without the guard nothing takes over.
 #[test]
 fn a_mission_flown_by_mild_px4_vehicles_equals_the_episode_with_those_dynamics() {
     let m = mission(
@@ -159,8 +160,19 @@ fn a_mission_flown_by_mild_px4_vehicles_equals_the_episode_with_those_dynamics()
             .all(|g| g.as_u64().unwrap() > 0),
         "{e}"
     );
+    assert_eq!(
+        m["guard_steps"], e["guard_steps"],
+        "mission {m}\nepisode {e}"
+    );
     let off = mild_episode("off");
-    assert_eq!(off["arrived"], 0, "{off}");
+    assert!(
+        off["guard_steps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|g| g.as_u64() == Some(0)),
+        "{off}"
+    );
 }
 
 #[test]

@@ -316,6 +316,7 @@ fn entries() -> Vec<Entry> {
                     step: 0,
                     spreading_factor: 7,
                     tx_power_dbm: 14.0,
+                    returning: false,
                 },
                 LoraConfig {
                     header: headers()[2].clone(),
@@ -323,6 +324,7 @@ fn entries() -> Vec<Entry> {
                     step: u32::MAX,
                     spreading_factor: u8::MAX,
                     tx_power_dbm: -3.5,
+                    returning: true,
                 },
                 LoraConfig {
                     header: headers()[1].clone(),
@@ -330,6 +332,7 @@ fn entries() -> Vec<Entry> {
                     step: 12,
                     spreading_factor: 0,
                     tx_power_dbm: 2.000_000_000_000_000_4,
+                    returning: false,
                 },
             ]
         ),

@@ -10,3 +10,5 @@ uint32 step
 uint8 spreading_factor
 # ED transmit power in dBm, one of the scenario's lora.tp_dbm values.
 float64 tx_power_dbm
+# Whether the gateway's return guard flew this step's move (it took over, reading 18).
+bool returning

@@ -236,6 +236,8 @@ pub mod glo_msgs {
         pub step: u32,
         pub spreading_factor: u8,
         pub tx_power_dbm: f64,
+        /// The gateway's return guard flew this step's move.
+        pub returning: bool,
     }
     ros_message!(LoraConfig, "glo_msgs", "LoraConfig");
 

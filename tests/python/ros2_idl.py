@@ -89,6 +89,7 @@ class LoraConfig(IdlStruct, typename=dds_type_name("glo_msgs", "LoraConfig")):
     step: uint32 = 0
     spreading_factor: uint8 = 0
     tx_power_dbm: float64 = 0.0
+    returning: bool = False
 
 
 @dataclass

@@ -654,6 +654,8 @@ pub struct FlownStep {
     pub speed_mps: f64,
     pub sf: usize,
     pub tp: usize,
+    /// The gateway's return guard flew this step's move (counted in `guard_steps`).
+    pub returning: bool,
 }
 
 /// One environment: the state of one episode and the buffers to step it without allocating.
@@ -909,7 +911,7 @@ impl Env {
             last.speed_idx[u] = 0;
             last.sf_idx[u] = m.effective_sf(f.sf);
             last.tp_idx[u] = m.effective_tp(f.tp);
-            last.returning[u] = false;
+            last.returning[u] = f.returning;
         }
         self.links_of_step();
         let area = m.mobility.area;

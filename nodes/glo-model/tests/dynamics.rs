@@ -93,6 +93,7 @@ fn a_step_with_dynamics_is_the_flown_step_of_its_vehicles() {
                         speed_mps: v[0].hypot(v[1]),
                         sf: actions[u].sf,
                         tp: actions[u].tp,
+                        returning: false,
                     }
                 })
                 .collect();

@@ -34,6 +34,7 @@ fn flying_the_models_moves_is_the_models_step() {
                     speed_mps: ma.speed_mps[u],
                     sf: actions[u].sf,
                     tp: actions[u].tp,
+                    returning: ma.returning[u],
                 })
                 .collect();
             let mb = b.step_flown(&flown).unwrap().clone();
@@ -84,12 +85,14 @@ fn constraints_of_a_flown_step_are_checks_not_clamps() {
             speed_mps: 12.0,
             sf: 0,
             tp: 0,
+            returning: false,
         },
         FlownStep {
             pos: Vector2::new(-4.0, 102.0),
             speed_mps: 0.0,
             sf: 0,
             tp: 0,
+            returning: false,
         },
     ];
     let s = env.step_flown(&flown).unwrap().clone();
@@ -126,6 +129,7 @@ fn bad_flown_steps_are_refused_by_name() {
         speed_mps: 1.0,
         sf: 0,
         tp: 0,
+        returning: false,
     };
     let nan = FlownStep {
         pos: Vector2::new(f64::NAN, 10.0),

@@ -604,6 +604,7 @@ pub async fn run(
                     step: c.step,
                     spreading_factor: c.spreading_factor,
                     tx_power_dbm: c.tx_power_dbm,
+                    returning: c.returning,
                 })
                 .await
                 .map_err(|e| anyhow!("publishing the LoRa configuration: {e:?}"))?;

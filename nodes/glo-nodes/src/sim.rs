@@ -227,6 +227,8 @@ pub struct StepInputs {
     pub association: Option<Vec<i32>>,
     pub setpoints: Vec<Option<Vector2<f64>>>,
     pub lora: Vec<Option<(usize, usize)>>,
+    /// Whether each gateway's return guard flew its move (from its LoRa configuration).
+    pub returning: Vec<bool>,
     /// With a vehicle source: each vehicle's report of where it ended the step (lock step)
     /// or its latest (real time); `None` without a vehicle source.
     pub positions: Option<Vec<Option<Report>>>,
@@ -239,6 +241,7 @@ impl StepInputs {
             association: None,
             setpoints: vec![None; n],
             lora: vec![None; n],
+            returning: vec![false; n],
             positions: None,
         }
     }
@@ -880,6 +883,7 @@ impl SimCore {
                     return Ok(Filed::OtherStep(c.step));
                 }
                 self.inputs.lora[uav] = Some((sf, tp));
+                self.inputs.returning[uav] = c.returning;
             }
             Input::Position(uav, r) => {
                 uav_in_range(uav)?;
@@ -969,6 +973,7 @@ impl SimCore {
                         speed_mps: r.map_or(0.0, |r| r.velocity_enu[0].hypot(r.velocity_enu[1])),
                         sf: actions[u].sf,
                         tp: actions[u].tp,
+                        returning: self.inputs.returning.get(u).copied().unwrap_or(false),
                     }
                 })
                 .collect();
