@@ -347,3 +347,41 @@ fn bad_dynamics_keys_name_the_key() {
         .unwrap_err();
     assert!(e.to_string().contains("robust.p_ideal"), "{e}");
 }
+
+/// `stopping_speed`: the root solves v (dt + lag) + v² / (2 a_b) = d, and a vehicle flying one
+/// move at that speed (with its feed-forward) and then told to hover (a speed-0 move: the
+/// setpoint where it is, no feed-forward) stops short of the target, flown by the multicopter
+/// itself (which brakes at the full bound); ideal vehicles have none.
+#[test]
+fn a_vehicle_at_its_stopping_speed_stops_before_the_target() {
+    use glo_model::dynamics::stopping_speed;
+    let dt = 0.5;
+    assert_eq!(
+        stopping_speed(&DynamicsCfg::default(), 10.0, dt),
+        f64::INFINITY
+    );
+    for preset in ["mild", "rough"] {
+        let mut cfg = DynamicsCfg::preset(preset, 1).unwrap();
+        cfg.wind_mps = [0.0, 0.0];
+        let a_b = 0.5 * cfg.max_accel_mps2;
+        for d in [5.0, 20.0, 60.0, 150.0] {
+            let v = stopping_speed(&cfg, d, dt).min(cfg.max_speed_mps);
+            if v < cfg.max_speed_mps {
+                let lhs = v * (dt + cfg.lag_s) + v * v / (2.0 * a_b);
+                assert!((lhs - d).abs() < 1e-9, "{preset} d {d}: {lhs}");
+            }
+            let mut m = Multicopter::predictor(&cfg, [0.0, 0.0], [v, 0.0]);
+            m.fly([v * dt, 0.0], Some([v, 0.0]), dt);
+            let mut farthest = m.position()[0];
+            let hover = m.position();
+            for _ in 0..40 {
+                m.fly(hover, None, dt);
+                farthest = farthest.max(m.position()[0]);
+            }
+            assert!(
+                farthest <= d + 0.5,
+                "{preset} d {d} v {v}: went to {farthest}"
+            );
+        }
+    }
+}
